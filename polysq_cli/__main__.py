@@ -1,0 +1,3 @@
+from polysq_cli.cli import main
+
+main()

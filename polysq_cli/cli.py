@@ -1,0 +1,289 @@
+"""The ``polysq`` command line (typer): parse arguments, print errors, call the library.
+
+Bad input is answered with one line per problem on stderr and exit code 2; commands that are not
+implemented yet say so and exit 1.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+from typing import Optional
+
+import numpy as np
+import typer
+import yaml
+from pydantic import ValidationError
+from rich.console import Console
+from rich.markup import escape
+from rich.table import Table
+
+from polysq_cli import __version__
+from polysq_cli.config import derive
+from polysq_cli.config.load import (CaseError, config_hash, format_path,
+                                    load_case, run_folder_name, validation_problems)
+from polysq_cli.config.schema import ShapeSpec
+from polysq_cli.shapes import PRESETS, Shape, ShapeError
+from polysq_cli.shapes.mass import MassProperties
+
+app = typer.Typer(
+    name="polysq",
+    help="DEM for poly-superquadric particles: packing and hopper discharge (SI units).",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+)
+
+EXIT_BAD_INPUT = 2
+EXIT_NOT_IMPLEMENTED = 1
+
+
+def _console() -> Console:
+    # Tables must not be squeezed to 80 columns when stdout is a file or a pipe.
+    return Console(width=None if sys.stdout.isatty() else 160, highlight=False)
+
+
+def _fail(lines: list[str], code: int = EXIT_BAD_INPUT) -> None:
+    for line in lines:
+        typer.echo(line, err=True)
+    raise typer.Exit(code)
+
+
+def _warn(lines: list[str]) -> None:
+    for line in lines:
+        typer.echo(f"warning: {line}", err=True)
+
+
+def _load(case_path: Path):
+    try:
+        case, warnings = load_case(case_path)
+    except CaseError as exc:
+        _fail(exc.lines)
+    _warn(warnings)
+    return case
+
+
+def _not_implemented(what: str, issue: str) -> None:
+    typer.echo(f"polysq {what}: not implemented yet ({issue}).", err=True)
+    raise typer.Exit(EXIT_NOT_IMPLEMENTED)
+
+
+def _vec(values, scale: float = 1.0, fmt: str = "{:.4g}") -> str:
+    return ", ".join(fmt.format(v * scale) for v in values)
+
+
+def _shape_rows(name: str, count: int | None, shape: Shape, props: MassProperties) -> list[str]:
+    return [
+        name,
+        shape.shape_class_name,
+        "" if count is None else str(count),
+        f"{props.d_eq * 1e3:.4g}",
+        _vec(shape.semi_axes, 1e3),
+        f"{shape.n1:g}, {shape.n2:g}",
+        f"{props.mass:.4e}",
+        _vec(props.centroid, 1e3),
+        _vec(props.principal_moments, 1.0, "{:.4e}"),
+        f"{props.bounding_radius * 1e3:.4g}",
+    ]
+
+
+SHAPE_COLUMNS = ["species", "class", "count", "d_eq [mm]", "rx+, rx-, ry+, ry-, rz+, rz- [mm]",
+                 "n1, n2", "mass [kg]", "centroid offset [mm]", "principal moments [kg m^2]",
+                 "R_bound [mm]"]
+
+
+@app.command()
+def validate(
+    cases: list[Path] = typer.Argument(..., help="One or more case files (YAML).",
+                                       metavar="CASE.yaml..."),
+) -> None:
+    """Load and check case files; print each case's shapes with their exact mass properties.
+
+    Exit code 0 when every file is valid, 2 (with one line per problem) otherwise.
+    """
+    console = _console()
+    problems: list[str] = []
+    for case_path in cases:
+        try:
+            case, warnings = load_case(case_path)
+        except CaseError as exc:
+            problems += exc.lines
+            continue
+        _warn(warnings)
+        table = Table(title=escape(f"{case_path}: case '{case.name}'  (run folder "
+                                   f"{case.output.directory}/{run_folder_name(case)})"))
+        for col in SHAPE_COLUMNS:
+            table.add_column(escape(col), justify="left" if col in ("species", "class") else "right")
+        total = 0.0
+        for sp in case.species:
+            shape = derive.species_shape(sp)
+            material = case.materials[derive.species_material_name(case, sp)]
+            props = shape.mass_properties(material.density)
+            total += sp.count * props.mass
+            table.add_row(*map(escape, _shape_rows(sp.name, sp.count, shape, props)))
+        console.print(table)
+        geo = case.geometry
+        box = geo.container
+        hopper = ("none (flat closed bottom)" if geo.hopper is None else
+                  f"base angle {geo.hopper.base_angle_deg:g} deg, orifice "
+                  f"{geo.hopper.orifice_length * 1e3:g} x {geo.hopper.orifice_width * 1e3:g} mm")
+        dt = derive.resolved_time_step(case)
+        dt_r = derive.case_rayleigh_time_step(case)
+        console.print(escape(
+            f"  container {box.length * 1e3:g} x {box.width * 1e3:g} x {box.height * 1e3:g} mm; "
+            f"hopper {hopper}; gate {'on' if geo.gate.enabled else 'off'}\n"
+            f"  {sum(sp.count for sp in case.species)} particles, total mass {total:.4g} kg; "
+            f"time step {dt:.3e} s = {dt / dt_r:.3g} x Rayleigh step {dt_r:.3e} s\n"
+            f"  stages: {', '.join(f'{st.name} ({st.kind})' for st in case.stages)}; "
+            f"config hash {config_hash(case)[:8]}"
+        ))
+    if problems:
+        _fail(problems)
+
+
+def _pair(text: Optional[str], flag: str, size: int) -> Optional[list[float]]:
+    if text is None:
+        return None
+    try:
+        values = [float(v) for v in text.replace(" ", "").split(",")]
+    except ValueError:
+        _fail([f"{flag} = {text!r}: give {size} comma-separated numbers in metres"])
+    if len(values) != size:
+        _fail([f"{flag} = {text!r}: give {size} comma-separated numbers, got {len(values)}"])
+    return values
+
+
+@app.command()
+def shape(
+    preset: Optional[str] = typer.Option(None, help=f"Named shape: {', '.join(PRESETS)}."),
+    rx: Optional[str] = typer.Option(None, help="rx+,rx- in m (with --ry, --rz)."),
+    ry: Optional[str] = typer.Option(None, help="ry+,ry- in m."),
+    rz: Optional[str] = typer.Option(None, help="rz+,rz- in m."),
+    semi_axes: Optional[str] = typer.Option(None, "--semi-axes",
+                                            help="a,b,c in m of a symmetric superquadric."),
+    n1: Optional[float] = typer.Option(None, help="Blockiness of the profile along z (>= 2)."),
+    n2: Optional[float] = typer.Option(None, help="Blockiness of the x-y cross-section (>= 2)."),
+    blockiness: Optional[float] = typer.Option(None, help="Sets n1 = n2."),
+    spec: Optional[str] = typer.Option(
+        None, "--yaml", help="The shape as a YAML snippet or file, e.g. '{preset: pebble, "
+                             "blockiness: 4}' (keys of a species' shape)."),
+    d_eq: Optional[float] = typer.Option(None, "--d-eq",
+                                         help="Rescale to this volume-equivalent diameter, m."),
+    density: float = typer.Option(2500.0, help="Density, kg/m^3."),
+    as_json: bool = typer.Option(False, "--json", help="Print JSON instead of a table."),
+) -> None:
+    """Print mass, centroid offset, inertia, principal moments, bounding radius and d_eq of a shape.
+
+    Without --d-eq, explicit semi-axes are in metres and presets have their largest base semi-axis
+    equal to 1 m. Examples: `polysq shape --preset pebble --d-eq 0.005`,
+    `polysq shape --rx 0.006,0.00001 --ry 0.006,0.006 --rz 0.006,0.006`.
+    """
+    if spec is not None:
+        if any(v is not None for v in (preset, rx, ry, rz, semi_axes, n1, n2, blockiness)):
+            _fail(["--yaml: give the shape either as a YAML snippet or with flags, not both"])
+        text = Path(spec).read_text() if Path(spec).is_file() else spec
+        try:
+            data = yaml.safe_load(text)
+        except yaml.YAMLError as exc:
+            _fail([f"--yaml: YAML syntax error: {str(exc).splitlines()[0]}"])
+        if not isinstance(data, dict):
+            _fail([f"--yaml = {text!r}: must be a mapping such as '{{preset: pebble}}'"])
+    else:
+        data = {"preset": preset, "rx": _pair(rx, "--rx", 2), "ry": _pair(ry, "--ry", 2),
+                "rz": _pair(rz, "--rz", 2), "semi_axes": _pair(semi_axes, "--semi-axes", 3),
+                "n1": n1, "n2": n2, "blockiness": blockiness}
+        data = {k: v for k, v in data.items() if v is not None}
+    if d_eq is not None and not 0.0 < d_eq <= 1.0:
+        _fail([f"--d-eq = {d_eq}: must be in (0, 1] m (SI units)"])
+    if not 0.0 < density <= 1e5:
+        _fail([f"--density = {density}: must be in (0, 1e5] kg/m^3"])
+    try:
+        shape_spec = ShapeSpec.model_validate(data)
+        body = derive.spec_shape(shape_spec, d_eq)
+    except ValidationError as exc:
+        _fail([f"shape.{format_path(p.path)}"
+               + ("" if p.value is None else f" = {p.value!r}") + f": {p.message}"
+               for p in validation_problems(exc, root=ShapeSpec)])
+    except ShapeError as exc:
+        _fail([f"shape: {exc}"])
+    props = body.mass_properties(density)
+    if as_json:
+        out = {
+            "class": body.shape_class_name, "semi_axes_m": body.semi_axes.tolist(),
+            "n1": body.n1, "n2": body.n2, "density_kg_m3": density,
+            "volume_m3": props.volume, "mass_kg": props.mass, "d_eq_m": props.d_eq,
+            "centroid_m": props.centroid.tolist(), "inertia_kg_m2": props.inertia.tolist(),
+            "principal_moments_kg_m2": props.principal_moments.tolist(),
+            "principal_axes": props.principal_axes.tolist(),
+            "q_principal": props.q_principal.tolist(),
+            "bounding_radius_m": props.bounding_radius,
+        }
+        typer.echo(json.dumps(out, indent=2))
+        return
+    console = _console()
+    table = Table(title=f"{body.name} ({body.shape_class_name}), density {density:g} kg/m^3")
+    table.add_column("quantity")
+    table.add_column("value", justify="right")
+    rows = [
+        ("semi-axes rx+, rx-, ry+, ry-, rz+, rz- [m]", _vec(body.semi_axes, 1.0, "{:.6g}")),
+        ("blockiness n1, n2", f"{body.n1:g}, {body.n2:g}"),
+        ("volume [m^3]", f"{props.volume:.6e}"),
+        ("mass [kg]", f"{props.mass:.6e}"),
+        ("equivalent diameter d_eq [m]", f"{props.d_eq:.6g}"),
+        ("centroid offset from origin [m]", _vec(props.centroid, 1.0, "{:.6g}")),
+        ("principal moments [kg m^2]", _vec(props.principal_moments, 1.0, "{:.6e}")),
+        ("principal axes (columns, shape frame)",
+         "; ".join(_vec(col, 1.0, "{:.6f}") for col in props.principal_axes.T)),
+        ("bounding radius about origin [m]", f"{props.bounding_radius:.6g}"),
+    ]
+    for i, row in enumerate(np.asarray(props.inertia)):
+        rows.append((f"inertia about centroid, row {'xyz'[i]} [kg m^2]",
+                     _vec(row, 1.0, "{:.6e}")))
+    for name, value in rows:
+        table.add_row(escape(name), escape(value))
+    console.print(table)
+
+
+@app.command()
+def run(
+    case: Path = typer.Argument(..., help="Case file (YAML).", metavar="CASE.yaml"),
+) -> None:
+    """Run a case: packing, then hopper discharge, as checkpointed stages under runs/."""
+    _load(case)
+    _not_implemented("run", "the solver pipeline lands with issue 5")
+
+
+@app.command()
+def sweep(
+    sweep_file: Path = typer.Argument(..., help="Sweep file (YAML): a base case plus a grid.",
+                                      metavar="SWEEP.yaml"),
+) -> None:
+    """Run a grid of cases (hopper angle x blockiness x shape) with the `run` pipeline."""
+    _not_implemented("sweep", "lands with issue 6")
+
+
+@app.command()
+def report(
+    path: Path = typer.Argument(..., help="A sweep folder or run folders.", metavar="PATH"),
+) -> None:
+    """Flow-rate tables (Q*, fit window, R^2) and plots of discharged mass against time."""
+    _not_implemented("report", "lands with issue 6")
+
+
+def _version_callback(value: bool) -> None:
+    if value:
+        typer.echo(f"polysq {__version__}")
+        raise typer.Exit(0)
+
+
+@app.callback()
+def _root(
+    version: bool = typer.Option(False, "--version", callback=_version_callback, is_eager=True,
+                                 help="Print the version and exit."),
+) -> None:
+    """DEM for poly-superquadric particles: packing and hopper discharge (SI units)."""
+
+
+def main() -> None:
+    app()

@@ -1,0 +1,136 @@
+"""Cross-field rules of a case that pydantic field constraints cannot express.
+
+Each rule yields a ``Problem`` carrying the YAML path of the field to fix, so the loader can print
+it with its line number. Warnings are returned separately and never stop a run.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+from polysq_cli.config import derive
+from polysq_cli.config.schema import Case, DischargeStage, PackingStage
+from polysq_cli.shapes import ShapeError
+
+# Densest packing of equal spheres; no bed of convex particles fits in less volume than this.
+MAX_PACKING_FRACTION = 0.74
+
+
+@dataclass(frozen=True)
+class Problem:
+    path: tuple
+    value: Any
+    message: str
+
+
+def _material_refs(case: Case):
+    for i, sp in enumerate(case.species):
+        yield ("species", i, "material"), sp.material
+    yield ("geometry", "wall_material"), case.geometry.wall_material
+    for i, pair in enumerate(case.material_pairs):
+        for j, name in enumerate(pair.materials):
+            yield ("material_pairs", i, "materials", j), name
+
+
+def check_case(case: Case) -> tuple[list[Problem], list[Problem]]:
+    """Return (errors, warnings) of a schema-valid case."""
+    errors: list[Problem] = []
+    warnings: list[Problem] = []
+    known = ", ".join(case.materials)
+
+    for path, name in _material_refs(case):
+        if name is None:
+            if len(case.materials) > 1:
+                errors.append(Problem(path, None, f"required when several materials are defined; "
+                                                  f"choose one of {known}"))
+        elif name not in case.materials:
+            errors.append(Problem(path, name, f"unknown material; choose one of {known}"))
+
+    seen: dict[str, int] = {}
+    for i, sp in enumerate(case.species):
+        if sp.name in seen:
+            errors.append(Problem(("species", i, "name"), sp.name,
+                                  f"duplicate species name (also species[{seen[sp.name]}])"))
+        seen.setdefault(sp.name, i)
+
+    box = case.geometry.container
+    shapes = []
+    for i, sp in enumerate(case.species):
+        try:
+            shape = derive.species_shape(sp)
+        except ShapeError as exc:
+            errors.append(Problem(("species", i, "shape"), None, str(exc)))
+            continue
+        shapes.append((i, sp, shape))
+        size = 2.0 * shape.bounding_radius
+        if size >= min(box.length, box.width, box.height):
+            errors.append(Problem(("species", i, "d_eq"), sp.d_eq,
+                                  f"the particle's bounding diameter {size:.4g} m does not fit "
+                                  f"the {box.length:g} x {box.width:g} x {box.height:g} m "
+                                  "container (lengths are in metres)"))
+
+    hopper = case.geometry.hopper
+    if hopper is not None:
+        for field, size, wall in (("orifice_length", hopper.orifice_length, box.length),
+                                  ("orifice_width", hopper.orifice_width, box.width)):
+            if size >= wall:
+                errors.append(Problem(("geometry", "hopper", field), size,
+                                      f"must be smaller than the container's "
+                                      f"{'length' if field == 'orifice_length' else 'width'} "
+                                      f"{wall:g} m"))
+        if shapes:
+            d_max = max(sp.d_eq for _, sp, _ in shapes)
+            narrow = min(hopper.orifice_length, hopper.orifice_width)
+            if narrow < 3.0 * d_max:
+                warnings.append(Problem(("geometry", "hopper", "orifice_width"
+                                         if hopper.orifice_width <= hopper.orifice_length
+                                         else "orifice_length"), narrow,
+                                        f"orifice is only {narrow / d_max:.2g} particle "
+                                        "diameters wide; expect jamming"))
+
+    if shapes:
+        bed = sum(sp.count * shape.volume for _, sp, shape in shapes)
+        room = box.length * box.width * box.height
+        if bed > MAX_PACKING_FRACTION * room:
+            i = max(shapes, key=lambda t: t[1].count * t[2].volume)[0]
+            errors.append(Problem(("species", i, "count"), case.species[i].count,
+                                  f"the particles ({bed:.3g} m^3 of solid) cannot fit the "
+                                  f"container ({room:.3g} m^3) even at packing fraction "
+                                  f"{MAX_PACKING_FRACTION}; lower count or d_eq, or enlarge "
+                                  "geometry.container"))
+
+    kinds = [type(st) for st in case.stages]
+    names: dict[str, int] = {}
+    for i, st in enumerate(case.stages):
+        if st.name in names:
+            errors.append(Problem(("stages", i, "name"), st.name,
+                                  f"duplicate stage name (also stages[{names[st.name]}])"))
+        names.setdefault(st.name, i)
+        if isinstance(st, DischargeStage):
+            if PackingStage not in kinds[:i]:
+                errors.append(Problem(("stages", i, "kind"), "discharge",
+                                      "a discharge stage needs a packing stage before it"))
+            if hopper is None:
+                errors.append(Problem(("geometry", "hopper"), None,
+                                      "a discharge stage needs geometry.hopper (an orifice)"))
+        if isinstance(st, PackingStage) and shapes:
+            region = (1.0 - st.insertion.region_bottom) * box.height
+            r_max = max(shape.bounding_radius for _, _, shape in shapes)
+            if region < 2.0 * r_max:
+                errors.append(Problem(("stages", i, "insertion", "region_bottom"),
+                                      st.insertion.region_bottom,
+                                      "the insertion region is lower than one particle; "
+                                      "use a smaller fraction"))
+
+    ts = case.time_step
+    if ts.dt is not None and shapes and not errors:
+        dt_r = derive.case_rayleigh_time_step(case)
+        if ts.dt > dt_r:
+            warnings.append(Problem(("time_step", "dt"), ts.dt,
+                                    f"is {ts.dt / dt_r:.2g} x the Rayleigh step {dt_r:.3g} s; "
+                                    f"expect instability (try <= {0.2 * dt_r:.2g} s)"))
+    if not math.isfinite(sum(case.gravity)):
+        errors.append(Problem(("gravity",), case.gravity, "must be finite (m/s^2)"))
+    return errors, warnings
