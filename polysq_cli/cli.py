@@ -21,8 +21,8 @@ from rich.table import Table
 
 from polysq_cli import __version__
 from polysq_cli.config import derive
-from polysq_cli.config.load import (CaseError, config_hash, format_path,
-                                    load_case, run_folder_name, validation_problems)
+from polysq_cli.config.load import (CaseError, config_hash, load_case, load_yaml, problem_lines,
+                                    run_folder_name, validate_data, validation_problems)
 from polysq_cli.config.schema import ShapeSpec
 from polysq_cli.shapes import PRESETS, Shape, ShapeError
 from polysq_cli.shapes.mass import MassProperties
@@ -142,6 +142,22 @@ def validate(
         _fail(problems)
 
 
+def _snippet_or_file(spec: str) -> str:
+    """The text of ``--yaml``: a file's contents when it names a readable file, else itself."""
+    try:
+        is_file = Path(spec).is_file()
+    except (OSError, ValueError):
+        is_file = False  # e.g. a snippet longer than a file name may be
+    if not is_file:
+        return spec
+    try:
+        return Path(spec).read_bytes().decode("utf-8")
+    except UnicodeDecodeError as exc:
+        _fail([f"--yaml {spec}: not UTF-8 text (byte {exc.start})"])
+    except OSError as exc:
+        _fail([f"--yaml {spec}: cannot read: {exc.strerror}"])
+
+
 def _pair(text: Optional[str], flag: str, size: int) -> Optional[list[float]]:
     if text is None:
         return None
@@ -182,11 +198,11 @@ def shape(
     if spec is not None:
         if any(v is not None for v in (preset, rx, ry, rz, semi_axes, n1, n2, blockiness)):
             _fail(["--yaml: give the shape either as a YAML snippet or with flags, not both"])
-        text = Path(spec).read_text() if Path(spec).is_file() else spec
+        text = _snippet_or_file(spec)
         try:
-            data = yaml.safe_load(text)
-        except yaml.YAMLError as exc:
-            _fail([f"--yaml: YAML syntax error: {str(exc).splitlines()[0]}"])
+            data = load_yaml(text)
+        except (yaml.YAMLError, ValueError, TypeError, AttributeError, RecursionError) as exc:
+            _fail([f"--yaml: YAML error: {str(exc).splitlines()[0]}"])
         if not isinstance(data, dict):
             _fail([f"--yaml = {text!r}: must be a mapping such as '{{preset: pebble}}'"])
     else:
@@ -199,12 +215,10 @@ def shape(
     if not 0.0 < density <= 1e5:
         _fail([f"--density = {density}: must be in (0, 1e5] kg/m^3"])
     try:
-        shape_spec = ShapeSpec.model_validate(data)
+        shape_spec = validate_data(ShapeSpec, data)
         body = derive.spec_shape(shape_spec, d_eq)
     except ValidationError as exc:
-        _fail([f"shape.{format_path(p.path)}"
-               + ("" if p.value is None else f" = {p.value!r}") + f": {p.message}"
-               for p in validation_problems(exc, root=ShapeSpec)])
+        _fail(problem_lines("polysq shape", validation_problems(exc, root=ShapeSpec)))
     except ShapeError as exc:
         _fail([f"shape: {exc}"])
     props = body.mass_properties(density)

@@ -6,7 +6,6 @@ it with its line number. Warnings are returned separately and never stop a run.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -131,6 +130,4 @@ def check_case(case: Case) -> tuple[list[Problem], list[Problem]]:
             warnings.append(Problem(("time_step", "dt"), ts.dt,
                                     f"is {ts.dt / dt_r:.2g} x the Rayleigh step {dt_r:.3g} s; "
                                     f"expect instability (try <= {0.2 * dt_r:.2g} s)"))
-    if not math.isfinite(sum(case.gravity)):
-        errors.append(Problem(("gravity",), case.gravity, "must be finite (m/s^2)"))
     return errors, warnings

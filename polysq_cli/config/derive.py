@@ -24,9 +24,15 @@ def spec_shape(spec: ShapeSpec, d_eq: float | None) -> Shape:
     n1 = spec.blockiness if spec.blockiness is not None else (spec.n1 or 2.0)
     n2 = spec.blockiness if spec.blockiness is not None else (spec.n2 or 2.0)
     if spec.semi_axes is not None:
-        shape = Shape.superquadric(*spec.semi_axes, n1=n1, n2=n2)
+        a, b, c = spec.semi_axes
+        axes = (a, a, b, b, c, c)
     else:
-        shape = Shape.poly_superquadric(spec.rx, spec.ry, spec.rz, n1=n1, n2=n2)
+        axes = (*spec.rx, *spec.ry, *spec.rz)
+    if d_eq is not None:
+        # Proportions: normalise first so that extreme magnitudes scale without overflow.
+        top = max(axes)
+        axes = tuple(r / top for r in axes)
+    shape = Shape(*axes, n1=n1, n2=n2)
     return shape if d_eq is None else shape.with_d_eq(d_eq)
 
 

@@ -9,6 +9,7 @@ from __future__ import annotations
 import difflib
 import hashlib
 import json
+import re
 import types
 import typing
 from pathlib import Path
@@ -38,6 +39,10 @@ def _construct_mapping(loader: _Loader, node: yaml.MappingNode, deep: bool = Fal
     seen: dict[Any, int] = {}
     for key_node, _ in node.value:
         key = loader.construct_object(key_node, deep=True)
+        if not isinstance(key, (str, int, float, bool)) and key is not None:
+            raise yaml.constructor.ConstructorError(
+                None, None, "mapping keys must be plain names, not lists or mappings",
+                key_node.start_mark)
         if key in seen:
             raise yaml.constructor.ConstructorError(
                 None, None, f"duplicate key {key!r} (first given on line {seen[key] + 1})",
@@ -47,6 +52,33 @@ def _construct_mapping(loader: _Loader, node: yaml.MappingNode, deep: bool = Fal
 
 
 _Loader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _construct_mapping)
+
+
+def _checked(construct):
+    """Turn the plain errors of PyYAML's scalar constructors (``!!float five``) into marked ones."""
+    def wrapper(loader, node):
+        try:
+            return construct(loader, node)
+        except (ValueError, TypeError, AttributeError, OverflowError):
+            kind = node.tag.rsplit(":", 1)[-1]
+            raise yaml.constructor.ConstructorError(
+                None, None, f"cannot read {node.value!r} as {kind}", node.start_mark) from None
+    return wrapper
+
+
+for _tag in ("int", "float", "bool", "timestamp", "binary"):
+    _full = f"tag:yaml.org,2002:{_tag}"
+    _Loader.add_constructor(_full, _checked(yaml.SafeLoader.yaml_constructors[_full]))
+# YAML 1.1 reads 5e8 and 5.0e8 as strings; engineers write them as numbers (YAML 1.2 agrees).
+_Loader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"^[-+]?(?:[0-9][0-9_]*(?:\.[0-9_]*)?|\.[0-9_]+)[eE][-+]?[0-9]+$"),
+    list("-+0123456789."))
+
+
+def load_yaml(text: str) -> Any:
+    """Parse YAML text with the case-file rules (duplicate keys refused, 5e8 is a number)."""
+    return yaml.load(text, Loader=_Loader)
 
 
 def _line_map(node, path=(), out=None) -> dict[tuple, int]:
@@ -65,11 +97,26 @@ def _line_map(node, path=(), out=None) -> dict[tuple, int]:
     return out
 
 
+def _non_text_keys(data: Any, path: tuple = ()):
+    """Problems for mapping keys that are not text (``1:`` as a material name)."""
+    if isinstance(data, dict):
+        for key, value in data.items():
+            if not isinstance(key, str):
+                yield Problem(path + (str(key),), key,
+                              "keys must be text names; quote the key if it is meant as one")
+            else:
+                yield from _non_text_keys(value, path + (key,))
+    elif isinstance(data, list):
+        for i, item in enumerate(data):
+            yield from _non_text_keys(item, path + (i,))
+
+
 def format_path(path: tuple) -> str:
+    """``species[0].shape.n1``: integers are list indices, everything else a mapping key."""
     text = ""
     for part in path:
         text += f"[{part}]" if isinstance(part, int) else (f".{part}" if text else str(part))
-    return text or "(top level)"
+    return text
 
 
 def _short(value: Any) -> str:
@@ -102,10 +149,13 @@ def _model_at(path: tuple, root: type[BaseModel] = Case):
     parts = list(path)
     while parts:
         part = parts.pop(0)
+        if part == "[key]":
+            continue
         annotation = _unwrap(annotation)
         origin = typing.get_origin(annotation)
         if isinstance(annotation, type) and issubclass(annotation, BaseModel):
             model = annotation
+            part = str(part)
             if part not in annotation.model_fields:
                 clean.append(part)
                 clean += parts
@@ -129,6 +179,7 @@ def _model_at(path: tuple, root: type[BaseModel] = Case):
                 else (args[part] if isinstance(part, int) and part < len(args) else Any)
         elif origin is dict:
             annotation = typing.get_args(annotation)[1]
+            part = str(part)
         else:
             annotation = Any
         clean.append(part)
@@ -157,7 +208,8 @@ def validation_problems(exc: ValidationError, root: type[BaseModel] = Case) -> l
         if kind == "missing":
             problems.append(Problem(path, None, "required field is missing"))
             continue
-        msg = err["msg"].replace("Input should be", "must be")
+        msg = err["msg"].replace("Input should be", "must be").replace(
+            "a valid array", "a list (YAML [a, b, ...])")
         if msg.startswith("Value error, "):
             msg = msg[len("Value error, "):]
         if kind in ("float_parsing", "float_type", "int_parsing", "int_type"):
@@ -175,7 +227,10 @@ def validation_problems(exc: ValidationError, root: type[BaseModel] = Case) -> l
     return problems
 
 
-def _lines(source: str, problems: list[Problem], line_of: dict[tuple, int]) -> list[str]:
+def problem_lines(source: str, problems: list[Problem],
+                  line_of: dict[tuple, int] | None = None) -> list[str]:
+    """One line per problem: ``SOURCE[:LINE]: path = value: message``."""
+    line_of = line_of or {}
     out = []
     for p in problems:
         line = None
@@ -185,7 +240,9 @@ def _lines(source: str, problems: list[Problem], line_of: dict[tuple, int]) -> l
                 break
         where = f"{source}:{line}" if line else source
         value = "" if p.value is None else f" = {_short(p.value)}"
-        out.append(f"{where}: {format_path(p.path)}{value}: {p.message}")
+        path = format_path(p.path)
+        out.append(f"{where}: {path}{value}: {p.message}" if path else
+                   f"{where}: {p.message}")
     return out
 
 
@@ -193,7 +250,7 @@ def parse_case(text: str, source: str = "<case>") -> tuple[Case, list[str]]:
     """Validate YAML text; return the case and warning lines, or raise ``CaseError``."""
     try:
         node = yaml.compose(text, Loader=_Loader)
-        data = yaml.load(text, Loader=_Loader)
+        data = load_yaml(text)
     except yaml.MarkedYAMLError as exc:
         mark = exc.problem_mark or exc.context_mark
         where = f"{source}:{mark.line + 1}:{mark.column + 1}" if mark else source
@@ -203,19 +260,30 @@ def parse_case(text: str, source: str = "<case>") -> tuple[Case, list[str]]:
         raise CaseError([f"{where}: {what}: {problem}"]) from None
     except yaml.YAMLError as exc:
         raise CaseError([f"{source}: YAML error: {str(exc).splitlines()[0]}"]) from None
+    except RecursionError:
+        raise CaseError([f"{source}: YAML error: nested too deeply"]) from None
     if not isinstance(data, dict):
         kind = "empty" if data is None else f"a {type(data).__name__}"
         raise CaseError([f"{source}: the case file is {kind}; it must be a mapping with keys "
                          f"{', '.join(Case.model_fields)}"])
     line_of = _line_map(node)
+    bad_keys = list(_non_text_keys(data))
+    if bad_keys:
+        raise CaseError(problem_lines(source, bad_keys, line_of))
     try:
-        case = Case.model_validate(data)
+        case = validate_data(Case, data)
     except ValidationError as exc:
-        raise CaseError(_lines(source, validation_problems(exc), line_of)) from None
+        raise CaseError(problem_lines(source, validation_problems(exc), line_of)) from None
     errors, warnings = check_case(case)
     if errors:
-        raise CaseError(_lines(source, errors, line_of))
-    return case, _lines(source, warnings, line_of)
+        raise CaseError(problem_lines(source, errors, line_of))
+    return case, problem_lines(source, warnings, line_of)
+
+
+def validate_data(model: type[BaseModel], data: Any):
+    """Validate plain YAML data against ``model`` in pydantic's strict JSON mode (see
+    ``schema.Strict``); YAML dates and other non-JSON scalars arrive as strings."""
+    return model.model_validate_json(json.dumps(data, default=str))
 
 
 def load_case(path: str | Path) -> tuple[Case, list[str]]:

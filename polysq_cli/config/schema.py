@@ -18,7 +18,11 @@ PresetName = Literal[PRESET_NAMES]  # type: ignore[valid-type]
 
 
 class Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True, validate_default=True)
+    """Base of every case model: unknown keys are errors and types are strict (``count: yes`` is
+    not 1). Case data is validated in pydantic's JSON mode (``config.load``), where a YAML list is
+    a valid tuple and an integer a valid float, but a boolean or a string is never a number."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True, validate_default=True, strict=True)
 
 
 # Sanity bounds in SI units; out-of-range values are almost always unit slips.
@@ -27,6 +31,7 @@ SmallLength = Annotated[float, Field(gt=0.0, le=1.0, allow_inf_nan=False)]
 Duration = Annotated[float, Field(gt=0.0, le=1e6, allow_inf_nan=False)]
 Blockiness = Annotated[float, Field(ge=2.0, le=20.0, allow_inf_nan=False)]
 Fraction = Annotated[float, Field(gt=0.0, le=1.0, allow_inf_nan=False)]
+Accel = Annotated[float, Field(ge=-1e4, le=1e4, allow_inf_nan=False)]
 # Shape semi-axes are proportions: the species' d_eq sets the size exactly.
 Proportion = Annotated[float, Field(gt=0.0, le=1e6, allow_inf_nan=False)]
 
@@ -225,8 +230,9 @@ class Case(Strict):
     name: str = Field(min_length=1, max_length=80, pattern=r"^[A-Za-z0-9_.-]+$")
     description: str = ""
     seed: int = Field(0, ge=0, lt=2**63)
-    gravity: tuple[float, float, float] = Field((0.0, 0.0, -9.81), description="m/s^2")
-    materials: dict[str, Material] = Field(min_length=1)
+    gravity: tuple[Accel, Accel, Accel] = Field((0.0, 0.0, -9.81), description="m/s^2")
+    materials: dict[Annotated[str, Field(pattern=r"^[A-Za-z0-9_.-]+$")], Material] = Field(
+        min_length=1)
     material_pairs: list[MaterialPair] = []
     species: list[Species] = Field(min_length=1)
     geometry: Geometry = Geometry()
