@@ -17,3 +17,22 @@ AX_YP = 2
 AX_YM = 3
 AX_ZP = 4
 AX_ZM = 5
+
+# Columns of the particle-particle contact history table (C, N_HIST).
+H_SHEAR_X = 0  # tangential spring (world frame, m), used by the contact law
+H_SHEAR_Y = 1
+H_SHEAR_Z = 2
+H_X0_X = 3  # last midway point in body i's geometric frame (m), for the warm start
+H_X0_Y = 4
+H_X0_Z = 5
+H_MU = 6  # last Newton multiplier mu
+H_OCT = 7  # last accepted octant pair 8 ki + kj (-1: none)
+H_WARM = 8  # 1.0 when columns H_X0_* .. H_OCT hold a solution of the previous step
+N_HIST = 9
+
+# Status of one contact evaluation (geom_sq.midway_solve uses the same codes).
+ST_CONVERGED = 0
+ST_MAX_ITER = 1
+ST_SINGULAR = 2
+ST_NOT_FINITE = 3
+ST_SEPARATED = 4  # bounding spheres apart: no solve was needed

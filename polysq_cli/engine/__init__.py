@@ -1,0 +1,1 @@
+"""Orchestration of a time step: dispatch tables, operation lists, triggers (plain Python)."""

@@ -1,0 +1,180 @@
+"""Array kernels: contact geometry for a slice of the contact table, one kernel per pair class.
+
+All share one signature (DESIGN.md §4)::
+
+    geom_<class>(rows, pair_i, pair_j, origin, rot, shape_id, semi_axes, blockiness, r_bound,
+                 hist, tol, max_iter, touch, overlap, normal, point, status, iters) -> failures
+
+rows : (K,) int64, contact rows of this class. pair_i, pair_j : (C,) int64 particle indices.
+origin : (N, 3) geometric origins, m. rot : (N, 9) shape-frame -> world rotations (row-major).
+shape_id : (N,) int64. semi_axes : (S, 6) m. blockiness : (S, 2) n1, n2. r_bound : (S,) m,
+bounding radius about the origin. hist : (C, N_HIST) contact history, read and written (warm
+start columns). tol, max_iter : Newton settings. Written per row: touch (bool), overlap (m),
+normal (3, unit, from i to j), point (3, m, the midway point), status (ST_*), iters (Newton
+iterations). Returns the number of rows whose solve did not converge.
+
+Lengths are normalised per pair by L = r_i + r_j and shifted to O_i before solving, so the
+tolerances are relative.
+"""
+
+import math
+
+from polysq_cli.kernels._jit import jit
+from polysq_cli.kernels.constants import (H_MU, H_OCT, H_WARM, H_X0_X, H_X0_Y, H_X0_Z,
+                                          ST_CONVERGED, ST_SEPARATED, ST_SINGULAR)
+from polysq_cli.kernels.geom_polysq import contact_polysq
+from polysq_cli.kernels.geom_sq import contact_sq
+from polysq_cli.kernels.quat import rot_apply, rot_apply_t
+
+
+@jit
+def _frame(k, i, j, origin, rot, shape_id, semi_axes, blockiness, r_bound):
+    """Normalised pair frame: O_i at 0, lengths / L. Returns (sep, L, Oj, Ri, Rj, si, sj, n...)."""
+    si_ = shape_id[i]
+    sj_ = shape_id[j]
+    L = r_bound[si_] + r_bound[sj_]
+    dx = origin[j, 0] - origin[i, 0]
+    dy = origin[j, 1] - origin[i, 1]
+    dz = origin[j, 2] - origin[i, 2]
+    sep = dx * dx + dy * dy + dz * dz >= L * L
+    inv = 1.0 / L
+    Oj = (dx * inv, dy * inv, dz * inv)
+    Ri = (rot[i, 0], rot[i, 1], rot[i, 2], rot[i, 3], rot[i, 4], rot[i, 5], rot[i, 6],
+          rot[i, 7], rot[i, 8])
+    Rj = (rot[j, 0], rot[j, 1], rot[j, 2], rot[j, 3], rot[j, 4], rot[j, 5], rot[j, 6],
+          rot[j, 7], rot[j, 8])
+    si = (semi_axes[si_, 0] * inv, semi_axes[si_, 1] * inv, semi_axes[si_, 2] * inv,
+          semi_axes[si_, 3] * inv, semi_axes[si_, 4] * inv, semi_axes[si_, 5] * inv)
+    sj = (semi_axes[sj_, 0] * inv, semi_axes[sj_, 1] * inv, semi_axes[sj_, 2] * inv,
+          semi_axes[sj_, 3] * inv, semi_axes[sj_, 4] * inv, semi_axes[sj_, 5] * inv)
+    return (sep, L, Oj, Ri, Rj, si, sj, blockiness[si_, 0], blockiness[si_, 1],
+            blockiness[sj_, 0], blockiness[sj_, 1])
+
+
+@jit
+def _warm_guess(k, hist, Ri, L):
+    """Warm-start point (normalised world frame) from the history stored in body i's frame."""
+    x, y, z = rot_apply(Ri, hist[k, H_X0_X] / L, hist[k, H_X0_Y] / L, hist[k, H_X0_Z] / L)
+    return hist[k, H_WARM] > 0.5, (x, y, z), hist[k, H_MU], int(hist[k, H_OCT])
+
+
+@jit
+def _store(k, i, st, touching, ov, nx, ny, nz, X, mu, octp, it, L, Ri, origin, hist, touch,
+           overlap, normal, point, status, iters):
+    status[k] = st
+    iters[k] = it
+    touch[k] = touching
+    overlap[k] = ov * L if touching else 0.0
+    normal[k, 0] = nx
+    normal[k, 1] = ny
+    normal[k, 2] = nz
+    point[k, 0] = origin[i, 0] + X[0] * L
+    point[k, 1] = origin[i, 1] + X[1] * L
+    point[k, 2] = origin[i, 2] + X[2] * L
+    if st == ST_CONVERGED and math.isfinite(mu):
+        lx, ly, lz = rot_apply_t(Ri, X[0] * L, X[1] * L, X[2] * L)
+        hist[k, H_X0_X] = lx
+        hist[k, H_X0_Y] = ly
+        hist[k, H_X0_Z] = lz
+        hist[k, H_MU] = mu
+        hist[k, H_OCT] = octp
+        hist[k, H_WARM] = 1.0
+    else:
+        hist[k, H_WARM] = 0.0
+
+
+@jit
+def _separated(k, status, touch, overlap, iters, hist):
+    status[k] = ST_SEPARATED
+    touch[k] = False
+    overlap[k] = 0.0
+    iters[k] = 0
+    hist[k, H_WARM] = 0.0
+
+
+@jit
+def geom_sphere_sphere(rows, pair_i, pair_j, origin, rot, shape_id, semi_axes, blockiness,
+                       r_bound, hist, tol, max_iter, touch, overlap, normal, point, status,
+                       iters):
+    """Closed form for two spheres: overlap r_i + r_j - d, normal along the centre line, point on
+    it where |X - O_i| / r_i = |X - O_j| / r_j (the midway point of the gauges)."""
+    for m in range(rows.shape[0]):
+        k = rows[m]
+        i = pair_i[k]
+        j = pair_j[k]
+        ri = semi_axes[shape_id[i], 0]
+        rj = semi_axes[shape_id[j], 0]
+        dx = origin[j, 0] - origin[i, 0]
+        dy = origin[j, 1] - origin[i, 1]
+        dz = origin[j, 2] - origin[i, 2]
+        d = math.sqrt(dx * dx + dy * dy + dz * dz)
+        if d >= ri + rj or d == 0.0:
+            # Coincident centres have no normal; they never occur in a sane run and the
+            # instability guard reports the overlap.
+            _separated(k, status, touch, overlap, iters, hist)
+            if d == 0.0:
+                status[k] = ST_SINGULAR
+            continue
+        s = ri / (ri + rj)
+        status[k] = ST_CONVERGED
+        iters[k] = 0
+        touch[k] = True
+        overlap[k] = ri + rj - d
+        normal[k, 0] = dx / d
+        normal[k, 1] = dy / d
+        normal[k, 2] = dz / d
+        point[k, 0] = origin[i, 0] + s * dx
+        point[k, 1] = origin[i, 1] + s * dy
+        point[k, 2] = origin[i, 2] + s * dz
+    return 0
+
+
+@jit
+def geom_sq_sq(rows, pair_i, pair_j, origin, rot, shape_id, semi_axes, blockiness, r_bound,
+               hist, tol, max_iter, touch, overlap, normal, point, status, iters):
+    """Symmetric superquadrics and ellipsoids (one body each, no octant logic)."""
+    failures = 0
+    for m in range(rows.shape[0]):
+        k = rows[m]
+        i = pair_i[k]
+        j = pair_j[k]
+        sep, L, Oj, Ri, Rj, si, sj, n1i, n2i, n1j, n2j = _frame(
+            k, i, j, origin, rot, shape_id, semi_axes, blockiness, r_bound)
+        if sep:
+            _separated(k, status, touch, overlap, iters, hist)
+            continue
+        warm, Xw, muw, octw = _warm_guess(k, hist, Ri, L)
+        st, touching, ov, nx, ny, nz, X, mu, it = contact_sq(
+            (0.0, 0.0, 0.0), Ri, si, n1i, n2i, Oj, Rj, sj, n1j, n2j, warm, Xw, muw, tol,
+            max_iter)
+        if st != ST_CONVERGED:
+            failures += 1
+        _store(k, i, st, touching, ov, nx, ny, nz, X, mu, 0, it, L, Ri, origin, hist, touch,
+               overlap, normal, point, status, iters)
+    return failures
+
+
+@jit
+def geom_polysq_polysq(rows, pair_i, pair_j, origin, rot, shape_id, semi_axes, blockiness,
+                       r_bound, hist, tol, max_iter, touch, overlap, normal, point, status,
+                       iters):
+    """Poly-superquadrics: octant OBBs, octant-pair Newton, octant check (geom_polysq)."""
+    failures = 0
+    for m in range(rows.shape[0]):
+        k = rows[m]
+        i = pair_i[k]
+        j = pair_j[k]
+        sep, L, Oj, Ri, Rj, si, sj, n1i, n2i, n1j, n2j = _frame(
+            k, i, j, origin, rot, shape_id, semi_axes, blockiness, r_bound)
+        if sep:
+            _separated(k, status, touch, overlap, iters, hist)
+            continue
+        warm, Xw, muw, octw = _warm_guess(k, hist, Ri, L)
+        st, touching, ov, nx, ny, nz, X, mu, octp, it, tried = contact_polysq(
+            (0.0, 0.0, 0.0), Ri, si, n1i, n2i, Oj, Rj, sj, n1j, n2j, warm, Xw, muw, octw, tol,
+            max_iter)
+        if st != ST_CONVERGED:
+            failures += 1
+        _store(k, i, st, touching, ov, nx, ny, nz, X, mu, octp, it, L, Ri, origin, hist,
+               touch, overlap, normal, point, status, iters)
+    return failures

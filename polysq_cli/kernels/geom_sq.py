@@ -1,0 +1,520 @@
+"""Midway-point contact between two superquadric pieces (paper §3.2, Eqs. 18-19).
+
+The midway point X0 and multiplier mu > 0 solve
+
+    grad g_i(X) + mu grad g_j(X) = 0,    g_i(X) - g_j(X) = 0,
+
+with g the gauge of each body (``shapefn``). Because g is convex and degree-one homogeneous about
+the body's geometric origin, this is the KKT system of  min_X max(g_i, g_j):  the smallest common
+inflation t at which the scaled bodies touch. Its solution is unique, the bodies overlap iff
+t = g_i(X0) < 1, and for a poly-superquadric an octant-pair solution that lands in its own octants
+is that unique solution (the octant check of the paper accepts exactly one answer).
+
+Newton's method on the 4x4 system (paper Eq. 19) uses an augmented-Lagrangian Schur complement:
+the gauge Hessians are singular along the radial directions, which coincide for spheres, so
+A = H_i + mu H_j + rho c c^T (c = grad g_i - grad g_j) replaces A; the second block row keeps
+the step exact. Backtracking (Armijo) on |residual|^2 and positivity of mu make it robust.
+
+Everything here is in the normalised pair frame chosen by the caller (lengths divided by a pair
+scale L), so tolerances are relative. Pieces: ``oct = -1`` evaluates the piecewise
+poly-superquadric (octant from the point), ``oct = 0..7`` a fixed octant's superquadric (bit 0:
+x < 0, bit 1: y < 0, bit 2: z < 0), which is also how a symmetric superquadric is evaluated.
+"""
+
+import math
+
+from polysq_cli.kernels._jit import jit
+from polysq_cli.kernels.quat import rot_apply, rot_apply_t
+from polysq_cli.kernels.shapefn import polysq_support, sq_gauge, sq_gauge_grad, sq_gauge_hess
+
+# A Newton step this small (normalised units) with a residual below STALL_RESIDUAL has reached
+# the round-off floor.
+STALL_STEP = 1e-13
+STALL_RESIDUAL = 1e-8
+
+# Status codes of a midway solve.
+CONVERGED = 0
+MAX_ITER = 1
+SINGULAR = 2
+NOT_FINITE = 3
+
+
+@jit
+def piece_axes(x, y, z, semi, oct_code):
+    """Semi-axes (a, b, c) of the piece evaluated at local (x, y, z)."""
+    if oct_code < 0:
+        neg_x = x < 0.0
+        neg_y = y < 0.0
+        neg_z = z < 0.0
+    else:
+        neg_x = (oct_code & 1) != 0
+        neg_y = (oct_code & 2) != 0
+        neg_z = (oct_code & 4) != 0
+    return (semi[1] if neg_x else semi[0], semi[3] if neg_y else semi[2],
+            semi[5] if neg_z else semi[4])
+
+
+@jit
+def octant_of(x, y, z):
+    """Octant code of a local point (ties at 0 go to the + side)."""
+    return (1 if x < 0.0 else 0) | (2 if y < 0.0 else 0) | (4 if z < 0.0 else 0)
+
+
+@jit
+def in_octant(x, y, z, oct_code, eps):
+    """True when the local point lies in octant ``oct_code`` up to ``eps`` across its planes."""
+    ok_x = (x <= eps) if (oct_code & 1) else (x >= -eps)
+    ok_y = (y <= eps) if (oct_code & 2) else (y >= -eps)
+    ok_z = (z <= eps) if (oct_code & 4) else (z >= -eps)
+    return ok_x and ok_y and ok_z
+
+
+@jit
+def gauge_world(X, O, R, semi, n1, n2, oct_code):
+    """Gauge of a body at the world point X (both normalised)."""
+    x, y, z = rot_apply_t(R, X[0] - O[0], X[1] - O[1], X[2] - O[2])
+    a, b, c = piece_axes(x, y, z, semi, oct_code)
+    return sq_gauge(x, y, z, a, b, c, n1, n2)
+
+
+@jit
+def gauge_grad_world(X, O, R, semi, n1, n2, oct_code):
+    """Gauge and world-frame gradient (g, gx, gy, gz) at the world point X."""
+    x, y, z = rot_apply_t(R, X[0] - O[0], X[1] - O[1], X[2] - O[2])
+    a, b, c = piece_axes(x, y, z, semi, oct_code)
+    g, lx, ly, lz = sq_gauge_grad(x, y, z, a, b, c, n1, n2)
+    gx, gy, gz = rot_apply(R, lx, ly, lz)
+    return g, gx, gy, gz
+
+
+@jit
+def _hess_world(X, O, R, semi, n1, n2, oct_code):
+    """Gauge, world gradient and world Hessian (xx, yy, zz, xy, xz, yz) at X."""
+    x, y, z = rot_apply_t(R, X[0] - O[0], X[1] - O[1], X[2] - O[2])
+    a, b, c = piece_axes(x, y, z, semi, oct_code)
+    g, lx, ly, lz, hxx, hyy, hzz, hxy, hxz, hyz = sq_gauge_hess(x, y, z, a, b, c, n1, n2)
+    gx, gy, gz = rot_apply(R, lx, ly, lz)
+    # H_w = R H R^T, with M = R H first.
+    m00 = R[0] * hxx + R[1] * hxy + R[2] * hxz
+    m01 = R[0] * hxy + R[1] * hyy + R[2] * hyz
+    m02 = R[0] * hxz + R[1] * hyz + R[2] * hzz
+    m10 = R[3] * hxx + R[4] * hxy + R[5] * hxz
+    m11 = R[3] * hxy + R[4] * hyy + R[5] * hyz
+    m12 = R[3] * hxz + R[4] * hyz + R[5] * hzz
+    m20 = R[6] * hxx + R[7] * hxy + R[8] * hxz
+    m21 = R[6] * hxy + R[7] * hyy + R[8] * hyz
+    m22 = R[6] * hxz + R[7] * hyz + R[8] * hzz
+    wxx = m00 * R[0] + m01 * R[1] + m02 * R[2]
+    wyy = m10 * R[3] + m11 * R[4] + m12 * R[5]
+    wzz = m20 * R[6] + m21 * R[7] + m22 * R[8]
+    wxy = m00 * R[3] + m01 * R[4] + m02 * R[5]
+    wxz = m00 * R[6] + m01 * R[7] + m02 * R[8]
+    wyz = m10 * R[6] + m11 * R[7] + m12 * R[8]
+    return g, gx, gy, gz, wxx, wyy, wzz, wxy, wxz, wyz
+
+
+@jit
+def _q_world(X, O, R, semi, n1, n2, oct_code):
+    """q = g^2 with its world gradient and Hessian. The square has the same level sets as g but
+    is strictly convex along rays (the Hessian of g is singular radially), and is exactly
+    quadratic for ellipsoids, where Newton then needs one step for given mu."""
+    g, gx, gy, gz, hxx, hyy, hzz, hxy, hxz, hyz = _hess_world(X, O, R, semi, n1, n2, oct_code)
+    t = 2.0 * g
+    return (g * g, t * gx, t * gy, t * gz,
+            t * hxx + 2.0 * gx * gx, t * hyy + 2.0 * gy * gy, t * hzz + 2.0 * gz * gz,
+            t * hxy + 2.0 * gx * gy, t * hxz + 2.0 * gx * gz, t * hyz + 2.0 * gy * gz)
+
+
+@jit
+def _solve_sym3(axx, ayy, azz, axy, axz, ayz, bx, by, bz):
+    """Solve a symmetric 3x3 system by cofactors; returns (ok, x, y, z)."""
+    c00 = ayy * azz - ayz * ayz
+    c01 = axz * ayz - axy * azz
+    c02 = axy * ayz - axz * ayy
+    det = axx * c00 + axy * c01 + axz * c02
+    scale = abs(axx) + abs(ayy) + abs(azz)
+    if not (abs(det) > 1e-14 * scale * scale * scale) or not math.isfinite(det):
+        return False, 0.0, 0.0, 0.0
+    c11 = axx * azz - axz * axz
+    c12 = axy * axz - axx * ayz
+    c22 = axx * ayy - axy * axy
+    inv = 1.0 / det
+    return (True, (c00 * bx + c01 * by + c02 * bz) * inv,
+            (c01 * bx + c11 * by + c12 * bz) * inv,
+            (c02 * bx + c12 * by + c22 * bz) * inv)
+
+
+@jit
+def _residual(X, mu, Oi, Ri, semi_i, n1i, n2i, oct_i, Oj, Rj, semi_j, n1j, n2j, oct_j):
+    """|r|^2 of the midway system written with q = g^2."""
+    gi, ix, iy, iz = gauge_grad_world(X, Oi, Ri, semi_i, n1i, n2i, oct_i)
+    gj, jx, jy, jz = gauge_grad_world(X, Oj, Rj, semi_j, n1j, n2j, oct_j)
+    rx = 2.0 * (gi * ix + mu * gj * jx)
+    ry = 2.0 * (gi * iy + mu * gj * jy)
+    rz = 2.0 * (gi * iz + mu * gj * jz)
+    r4 = gi * gi - gj * gj
+    return rx * rx + ry * ry + rz * rz + r4 * r4
+
+
+@jit
+def midway_solve(Oi, Ri, semi_i, n1i, n2i, oct_i, Oj, Rj, semi_j, n1j, n2j, oct_j,
+                 X0, mu0, tol, max_iter):
+    """Newton solve of the midway-point system from the guess (X0, mu0).
+
+    The system is written with q = g^2 (``_q_world``): grad q_i + mu grad q_j = 0,
+    q_i = q_j, which has the same solution X as with g and the same mu.
+
+    Parameters
+    ----------
+    Oi, Oj : 3-tuples, geometric origins (normalised world frame).
+    Ri, Rj : 9-tuples, row-major local -> world rotations of the geometric frames.
+    semi_i, semi_j : 6-tuples rx+, rx-, ry+, ry-, rz+, rz- (normalised).
+    n1i, n2i, n1j, n2j : blockiness.
+    oct_i, oct_j : piece selectors (-1 piecewise, 0..7 fixed octant).
+    X0 : 3-tuple initial point; mu0 : initial multiplier (<= 0: estimated from the gradients).
+    tol : convergence tolerance on the residual (relative, dimensionless).
+    max_iter : iteration cap.
+
+    Returns
+    -------
+    (status, X, mu, t, iterations) with X a 3-tuple and t = g_i(X) the common gauge value.
+    """
+    X = X0
+    mu = mu0
+    if not mu > 0.0:
+        gi, ix, iy, iz = gauge_grad_world(X, Oi, Ri, semi_i, n1i, n2i, oct_i)
+        gj, jx, jy, jz = gauge_grad_world(X, Oj, Rj, semi_j, n1j, n2j, oct_j)
+        nj = gj * math.sqrt(jx * jx + jy * jy + jz * jz)
+        ni = gi * math.sqrt(ix * ix + iy * iy + iz * iz)
+        mu = ni / nj if nj > 0.0 and ni > 0.0 else 1.0
+    phi = _residual(X, mu, Oi, Ri, semi_i, n1i, n2i, oct_i, Oj, Rj, semi_j, n1j, n2j, oct_j)
+    for it in range(max_iter):
+        qi, ix, iy, iz, ixx, iyy, izz, ixy, ixz, iyz = _q_world(
+            X, Oi, Ri, semi_i, n1i, n2i, oct_i)
+        qj, jx, jy, jz, jxx, jyy, jzz, jxy, jxz, jyz = _q_world(
+            X, Oj, Rj, semi_j, n1j, n2j, oct_j)
+        r1x = ix + mu * jx
+        r1y = iy + mu * jy
+        r1z = iz + mu * jz
+        r2 = qi - qj
+        gnorm = math.sqrt(ix * ix + iy * iy + iz * iz)
+        if not (math.isfinite(r1x + r1y + r1z + r2) and math.isfinite(gnorm)):
+            return NOT_FINITE, X, mu, math.sqrt(abs(qi)), it
+        if math.sqrt(r1x * r1x + r1y * r1y + r1z * r1z) <= tol * gnorm and abs(r2) <= tol * qi:
+            return CONVERGED, X, mu, math.sqrt(qi), it
+        cx = ix - jx
+        cy = iy - jy
+        cz = iz - jz
+        axx = ixx + mu * jxx
+        ayy = iyy + mu * jyy
+        azz = izz + mu * jzz
+        axy = ixy + mu * jxy
+        axz = ixz + mu * jxz
+        ayz = iyz + mu * jyz
+        # Augment with rho c c^T (exact: c . dX = -r2 is enforced) and a tiny Levenberg term
+        # for flat faces, where both Hessians are near-singular in the tangent plane.
+        cc = cx * cx + cy * cy + cz * cz
+        tr = abs(axx) + abs(ayy) + abs(azz)
+        rho = tr / cc if cc > 0.0 else 0.0
+        lam = 1e-10 * tr
+        axx += rho * cx * cx + lam
+        ayy += rho * cy * cy + lam
+        azz += rho * cz * cz + lam
+        axy += rho * cx * cy
+        axz += rho * cx * cz
+        ayz += rho * cy * cz
+        # (A + rho c c^T) dX + b dmu = -r1 - rho c r2 ;  c . dX = -r2 ;  b = grad q_j.
+        ok1, ux, uy, uz = _solve_sym3(axx, ayy, azz, axy, axz, ayz,
+                                      -r1x - rho * cx * r2, -r1y - rho * cy * r2,
+                                      -r1z - rho * cz * r2)
+        ok2, wx, wy, wz = _solve_sym3(axx, ayy, azz, axy, axz, ayz, jx, jy, jz)
+        if not (ok1 and ok2):
+            return SINGULAR, X, mu, math.sqrt(qi), it
+        den = cx * wx + cy * wy + cz * wz
+        if den == 0.0:
+            return SINGULAR, X, mu, math.sqrt(qi), it
+        dmu = (cx * ux + cy * uy + cz * uz + r2) / den
+        dx = ux - wx * dmu
+        dy = uy - wy * dmu
+        dz = uz - wz * dmu
+        step = math.sqrt(dx * dx + dy * dy + dz * dz)
+        # Round-off floor: with very unequal semi-axes (the 0.01 mm sliver) the residual stalls
+        # near 1e-11 while the step is at machine precision; that point is converged.
+        if step <= STALL_STEP and math.sqrt(r1x * r1x + r1y * r1y + r1z * r1z) <= \
+                STALL_RESIDUAL * gnorm and abs(r2) <= STALL_RESIDUAL * qi:
+            return CONVERGED, X, mu, math.sqrt(qi), it
+        # Keep mu positive and the step bounded, then backtrack on |residual|^2.
+        alpha = 1.0
+        if mu + dmu < 0.1 * mu:
+            alpha = 0.9 * mu / (-dmu)
+        if alpha * step > 0.25:
+            alpha = 0.25 / step
+        for _ in range(30):
+            Xn = (X[0] + alpha * dx, X[1] + alpha * dy, X[2] + alpha * dz)
+            mun = mu + alpha * dmu
+            phin = _residual(Xn, mun, Oi, Ri, semi_i, n1i, n2i, oct_i,
+                             Oj, Rj, semi_j, n1j, n2j, oct_j)
+            if phin <= (1.0 - 1e-4 * alpha) * phi:
+                break
+            alpha *= 0.5
+        X = Xn
+        mu = mun
+        phi = phin
+    gi = gauge_world(X, Oi, Ri, semi_i, n1i, n2i, oct_i)
+    return MAX_ITER, X, mu, gi, max_iter
+
+
+@jit
+def support_gap(ux, uy, uz, Oi, Ri, semi_i, n1i, n2i, Oj, Rj, semi_j, n1j, n2j):
+    """u . (O_j - O_i) - h_i(u) - h_j(-u): positive means the plane normal to u separates the
+    bodies (an exact certificate of no contact), for a unit world direction u from i to j."""
+    ax, ay, az = rot_apply_t(Ri, ux, uy, uz)
+    px, py, pz = polysq_support(ax, ay, az, semi_i, n1i, n2i)
+    bx, by, bz = rot_apply_t(Rj, -ux, -uy, -uz)
+    qx, qy, qz = polysq_support(bx, by, bz, semi_j, n1j, n2j)
+    hi = ax * px + ay * py + az * pz
+    hj = bx * qx + by * qy + bz * qz
+    return ux * (Oj[0] - Oi[0]) + uy * (Oj[1] - Oi[1]) + uz * (Oj[2] - Oi[2]) - hi - hj
+
+
+@jit
+def _inner_minimise(X, a, Oi, Ri, semi_i, n1i, n2i, oct_i, Oj, Rj, semi_j, n1j, n2j, oct_j,
+                    tol, max_iter):
+    """Minimise the convex w = a q_i + (1 - a) q_j (q = g^2) by damped Newton with Armijo
+    backtracking; the gauges themselves would not do (a weighted sum of gauges is minimised at
+    a centre unless the weights balance exactly)."""
+    b = 1.0 - a
+    w0 = (a * gauge_world(X, Oi, Ri, semi_i, n1i, n2i, oct_i) ** 2
+          + b * gauge_world(X, Oj, Rj, semi_j, n1j, n2j, oct_j) ** 2)
+    for it in range(max_iter):
+        qi, ix, iy, iz, ixx, iyy, izz, ixy, ixz, iyz = _q_world(
+            X, Oi, Ri, semi_i, n1i, n2i, oct_i)
+        qj, jx, jy, jz, jxx, jyy, jzz, jxy, jxz, jyz = _q_world(
+            X, Oj, Rj, semi_j, n1j, n2j, oct_j)
+        wx = a * ix + b * jx
+        wy = a * iy + b * jy
+        wz = a * iz + b * jz
+        gn = math.sqrt(wx * wx + wy * wy + wz * wz)
+        scale = a * math.sqrt(ix * ix + iy * iy + iz * iz) + b * math.sqrt(jx * jx + jy * jy
+                                                                           + jz * jz)
+        if gn <= tol * scale:
+            return True, X
+        hxx = a * ixx + b * jxx
+        hyy = a * iyy + b * jyy
+        hzz = a * izz + b * jzz
+        lam = 1e-10 * (abs(hxx) + abs(hyy) + abs(hzz)) + 1e-300
+        ok, dx, dy, dz = _solve_sym3(hxx + lam, hyy + lam, hzz + lam, a * ixy + b * jxy,
+                                     a * ixz + b * jxz, a * iyz + b * jyz, -wx, -wy, -wz)
+        if not ok or dx * wx + dy * wy + dz * wz >= 0.0:
+            dx, dy, dz = -wx, -wy, -wz
+        step = math.sqrt(dx * dx + dy * dy + dz * dz)
+        alpha = 1.0 if step <= 0.25 else 0.25 / step
+        slope = dx * wx + dy * wy + dz * wz
+        for _ in range(50):
+            Xn = (X[0] + alpha * dx, X[1] + alpha * dy, X[2] + alpha * dz)
+            wn = (a * gauge_world(Xn, Oi, Ri, semi_i, n1i, n2i, oct_i) ** 2
+                  + b * gauge_world(Xn, Oj, Rj, semi_j, n1j, n2j, oct_j) ** 2)
+            if wn <= w0 + 1e-4 * alpha * slope:
+                break
+            alpha *= 0.5
+        if alpha * step < 1e-16:
+            return True, X
+        X = Xn
+        w0 = wn
+    return False, X
+
+
+@jit
+def dual_solve(Oi, Ri, semi_i, n1i, n2i, oct_i, Oj, Rj, semi_j, n1j, n2j, oct_j, X0, mu0, tol,
+               max_iter):
+    """Robust fallback for ``midway_solve``: the same midway point through the dual problem.
+
+    For a in (0, 1), X(a) minimises the convex a g_i + (1 - a) g_j (damped Newton, always
+    descends); h(a) = g_i(X(a)) - g_j(X(a)) decreases monotonically and its root a* gives the
+    midway point with mu = (1 - a*) / a*. The root is bracketed and found by bisection blended
+    with the secant rule. Slower than the direct solve, but globally convergent.
+    Returns (status, X, mu, t, iterations) like ``midway_solve``.
+    """
+    a = 1.0 / (1.0 + mu0) if mu0 > 0.0 else 0.5
+    lo = 0.0
+    hi = 1.0
+    h_lo = 1.0
+    h_hi = -1.0
+    X = X0
+    for it in range(4 * max_iter):
+        ok, X = _inner_minimise(X, a, Oi, Ri, semi_i, n1i, n2i, oct_i, Oj, Rj, semi_j, n1j, n2j,
+                                oct_j, tol, max_iter)
+        gi = gauge_world(X, Oi, Ri, semi_i, n1i, n2i, oct_i)
+        gj = gauge_world(X, Oj, Rj, semi_j, n1j, n2j, oct_j)
+        h = gi - gj
+        if not math.isfinite(h):
+            return NOT_FINITE, X, 1.0, gi, it
+        if ok and abs(h) <= tol * max(gi, 1e-300):
+            return CONVERGED, X, (1.0 - a) / a, gi, it
+        if h > 0.0:
+            lo = a
+            h_lo = h
+        else:
+            hi = a
+            h_hi = h
+        if hi - lo <= 1e-15:
+            return (CONVERGED if ok else MAX_ITER), X, (1.0 - a) / a, gi, it
+        # Secant inside the bracket when both ends are known, else bisection.
+        if 0.0 < lo and hi < 1.0:
+            a_new = lo + (hi - lo) * h_lo / (h_lo - h_hi)
+            if not (lo + 0.05 * (hi - lo) < a_new < hi - 0.05 * (hi - lo)):
+                a_new = 0.5 * (lo + hi)
+        else:
+            a_new = 0.5 * (lo + hi)
+        a = a_new
+    return MAX_ITER, X, (1.0 - a) / a, gauge_world(X, Oi, Ri, semi_i, n1i, n2i, oct_i), 4 * max_iter
+
+
+@jit
+def segment_guess(Oi, Ri, semi_i, n1i, n2i, Oj, Rj, semi_j, n1j, n2j):
+    """The point on the segment O_i O_j where the two (piecewise) gauges are equal.
+
+    Closed form, by homogeneity: g_i(O_i + s D) = s g_i(D) and g_j(O_i + s D) = (1 - s) g_j(-D).
+    Exact for two spheres.
+    """
+    dx = Oj[0] - Oi[0]
+    dy = Oj[1] - Oi[1]
+    dz = Oj[2] - Oi[2]
+    gi = gauge_world((Oj[0], Oj[1], Oj[2]), Oi, Ri, semi_i, n1i, n2i, -1)
+    gj = gauge_world((Oi[0], Oi[1], Oi[2]), Oj, Rj, semi_j, n1j, n2j, -1)
+    s = gj / (gi + gj) if gi + gj > 0.0 else 0.5
+    return (Oi[0] + s * dx, Oi[1] + s * dy, Oi[2] + s * dz)
+
+
+@jit
+def surface_along(X, nx, ny, nz, O, R, semi, n1, n2, oct_code, tol, max_iter):
+    """Distance s >= 0 from X (inside the body) along the unit direction n to the surface g = 1.
+
+    The gauge is convex along the ray, so Newton from the first-order estimate overshoots at most
+    once and then decreases monotonically to the root; a bracket guards the rest.
+    Returns (ok, s).
+    """
+    g, gx, gy, gz = gauge_grad_world(X, O, R, semi, n1, n2, oct_code)
+    slope = gx * nx + gy * ny + gz * nz
+    if g >= 1.0:
+        return g - 1.0 < tol, 0.0
+    lo = 0.0
+    hi = -1.0
+    s = (1.0 - g) / slope if slope > 0.0 else 1.0
+    for _ in range(max_iter):
+        P = (X[0] + s * nx, X[1] + s * ny, X[2] + s * nz)
+        g, gx, gy, gz = gauge_grad_world(P, O, R, semi, n1, n2, oct_code)
+        f = g - 1.0
+        if abs(f) <= tol:
+            return True, s
+        if f < 0.0:
+            lo = s
+        else:
+            hi = s
+        slope = gx * nx + gy * ny + gz * nz
+        s_new = s - f / slope if slope > 0.0 else -1.0
+        if hi < 0.0:
+            if not (s_new > lo):
+                s_new = 2.0 * s + 1e-3
+        elif not (lo < s_new < hi):
+            s_new = 0.5 * (lo + hi)
+        s = s_new
+    return False, s
+
+
+@jit
+def finish_contact(X, Oi, Ri, semi_i, n1i, n2i, Oj, Rj, semi_j, n1j, n2j, tol, max_iter):
+    """Normal and overlap from a midway point X.
+
+    The normal is the paper's n = grad g_i(X) / |grad g_i(X)|, from body i to body j. The overlap
+    is measured between the two surface points that are deepest along n, the support points
+    x_i(n) and x_j(-n): delta = h_i(n) + h_j(-n) - n . (O_j - O_i) (closed form, PHYSICS.md §3).
+    For smooth bodies this equals the paper's gamma - beta along the ray through X (1-D Newton)
+    to second order in the overlap, but the ray through X can miss the deepest point of a sharp
+    feature: for the hemisphere's 0.01 mm rim pressed into a flat face the ray gives 4 % of the
+    true penetration, the support points give it exactly. The result is the minimum
+    translational distance evaluated at n, so a normal error enters only quadratically.
+    Returns (ok, overlap, nx, ny, nz).
+    """
+    g, gx, gy, gz = gauge_grad_world(X, Oi, Ri, semi_i, n1i, n2i, -1)
+    norm = math.sqrt(gx * gx + gy * gy + gz * gz)
+    if not (norm > 0.0 and math.isfinite(norm)):
+        return False, 0.0, 0.0, 0.0, 0.0
+    nx = gx / norm
+    ny = gy / norm
+    nz = gz / norm
+    overlap = -support_gap(nx, ny, nz, Oi, Ri, semi_i, n1i, n2i, Oj, Rj, semi_j, n1j, n2j)
+    return math.isfinite(overlap), overlap, nx, ny, nz
+
+
+@jit
+def contact_sq(Oi, Ri, semi_i, n1i, n2i, Oj, Rj, semi_j, n1j, n2j, warm, Xw, muw, tol,
+               max_iter):
+    """Contact of two symmetric superquadrics (classes ELLIPSOID and SQ): one body each, no
+    octant logic; ellipsoids take the integer-power branch of the shape functions.
+
+    Order: the centre-line support test (an exact no-contact certificate), Newton from the
+    warm start (history) or the segment point, Newton cold if the warm start failed, and the dual
+    solve if Newton failed and the last normal does not separate the bodies. All lengths are
+    normalised by the caller.
+
+    Returns (status, touching, overlap, nx, ny, nz, X, mu, iterations).
+    """
+    dx = Oj[0] - Oi[0]
+    dy = Oj[1] - Oi[1]
+    dz = Oj[2] - Oi[2]
+    d = math.sqrt(dx * dx + dy * dy + dz * dz)
+    seg = segment_guess(Oi, Ri, semi_i, n1i, n2i, Oj, Rj, semi_j, n1j, n2j)
+    if d > 0.0 and support_gap(dx / d, dy / d, dz / d, Oi, Ri, semi_i, n1i, n2i, Oj, Rj, semi_j,
+                               n1j, n2j) > 0.0:
+        return CONVERGED, False, 0.0, 0.0, 0.0, 0.0, seg, 1.0, 0
+    iters = 0
+    status = MAX_ITER
+    X = seg
+    mu = -1.0
+    t = 2.0
+    for attempt in range(2):
+        if attempt == 0 and not warm:
+            continue
+        guess = Xw if attempt == 0 else seg
+        mu0 = muw if attempt == 0 else -1.0
+        status, X, mu, t, it = midway_solve(Oi, Ri, semi_i, n1i, n2i, 0, Oj, Rj, semi_j, n1j,
+                                            n2j, 0, guess, mu0, tol, max_iter)
+        iters += it
+        if status == CONVERGED:
+            break
+    if status != CONVERGED:
+        sep, X, mu, t, it = rescue(X, mu, Oi, Ri, semi_i, n1i, n2i, 0, Oj, Rj, semi_j, n1j, n2j,
+                                    0, seg, tol, max_iter)
+        iters += it
+        if sep:
+            return CONVERGED, False, 0.0, 0.0, 0.0, 0.0, X, mu, iters
+        status = CONVERGED if math.isfinite(t) else MAX_ITER
+        if t < 0.0:
+            return MAX_ITER, False, 0.0, 0.0, 0.0, 0.0, X, mu, iters
+    if t >= 1.0:
+        return status, False, 0.0, 0.0, 0.0, 0.0, X, mu, iters
+    ok, overlap, nx, ny, nz = finish_contact(X, Oi, Ri, semi_i, n1i, n2i, Oj, Rj, semi_j, n1j,
+                                             n2j, tol, max_iter)
+    if not ok:
+        return MAX_ITER, False, 0.0, 0.0, 0.0, 0.0, X, mu, iters
+    return status, True, overlap, nx, ny, nz, X, mu, iters
+
+
+@jit
+def rescue(X, mu, Oi, Ri, semi_i, n1i, n2i, oct_i, Oj, Rj, semi_j, n1j, n2j, oct_j, seg, tol,
+            max_iter):
+    """After a failed Newton solve: prove separation along the last normal estimate, else run
+    the dual solve. Returns (separated, X, mu, t, iterations); t < 0 flags a failure."""
+    if math.isfinite(X[0] + X[1] + X[2]):
+        g, gx, gy, gz = gauge_grad_world(X, Oi, Ri, semi_i, n1i, n2i, -1)
+        norm = math.sqrt(gx * gx + gy * gy + gz * gz)
+        if norm > 0.0 and math.isfinite(norm) and support_gap(
+                gx / norm, gy / norm, gz / norm, Oi, Ri, semi_i, n1i, n2i, Oj, Rj, semi_j, n1j,
+                n2j) > 0.0:
+            return True, X, mu, 2.0, 0
+    st, X, mu, t, it = dual_solve(Oi, Ri, semi_i, n1i, n2i, oct_i, Oj, Rj, semi_j, n1j, n2j,
+                                  oct_j, seg, -1.0, tol, max_iter)
+    if st != CONVERGED:
+        return False, X, mu, -1.0, it
+    return False, X, mu, t, it

@@ -1,0 +1,84 @@
+"""Particle-wall geometry: infinite planes via the closed-form support point (PHYSICS.md §3).
+
+A plane is a point P and a unit normal n pointing from the wall into the particles' side. The
+deepest point of a particle is its support point in the direction -n; the overlap is
+delta = n . (P - X*) (contact when > 0) and the contact normal is n.
+"""
+
+from polysq_cli.kernels._jit import jit
+from polysq_cli.kernels.constants import SPHERE
+from polysq_cli.kernels.quat import rot_apply, rot_apply_t
+from polysq_cli.kernels.shapefn import polysq_support
+
+
+@jit
+def plane_contact(O, R, semi, n1, n2, sphere, px, py, pz, nx, ny, nz):
+    """Overlap and deepest point of one body against one plane.
+
+    O : 3-tuple geometric origin (m); R : 9-tuple shape -> world rotation; semi : 6-tuple (m);
+    sphere : True for the closed-form sphere path (radius semi[0]).
+    Returns (overlap, x, y, z): overlap > 0 means contact; (x, y, z) is the deepest point (m).
+    """
+    if sphere:
+        r = semi[0]
+        x = O[0] - r * nx
+        y = O[1] - r * ny
+        z = O[2] - r * nz
+    else:
+        ux, uy, uz = rot_apply_t(R, -nx, -ny, -nz)
+        lx, ly, lz = polysq_support(ux, uy, uz, semi, n1, n2)
+        wx, wy, wz = rot_apply(R, lx, ly, lz)
+        x = O[0] + wx
+        y = O[1] + wy
+        z = O[2] + wz
+    return nx * (px - x) + ny * (py - y) + nz * (pz - z), x, y, z
+
+
+@jit
+def geom_planes(origin, rot, shape_id, shape_class, semi_axes, blockiness, r_bound, active,
+                plane_point, plane_normal, plane_active, overlap, point):
+    """Every active particle against every active plane.
+
+    Parameters
+    ----------
+    origin : (N, 3) geometric origins, m. rot : (N, 9) shape -> world rotations.
+    shape_id : (N,) int64. shape_class, r_bound : (S,). semi_axes : (S, 6) m. blockiness : (S, 2).
+    active : (N,) bool. plane_point, plane_normal : (P, 3), normal unit, into the domain.
+    plane_active : (P,) bool.
+    overlap : (N, P) float64, written: overlap (m) where > 0, else 0.
+    point : (N, P, 3) float64, written: deepest point of the particle (m) where in contact.
+
+    Returns
+    -------
+    int, number of contacts.
+    """
+    count = 0
+    for k in range(origin.shape[0]):
+        s = shape_id[k]
+        for p in range(plane_point.shape[0]):
+            overlap[k, p] = 0.0
+            if not (active[k] and plane_active[p]):
+                continue
+            nx = plane_normal[p, 0]
+            ny = plane_normal[p, 1]
+            nz = plane_normal[p, 2]
+            # Bounding sphere first: most particles are far from most walls.
+            dist = (nx * (origin[k, 0] - plane_point[p, 0]) + ny * (origin[k, 1] - plane_point[p, 1])
+                    + nz * (origin[k, 2] - plane_point[p, 2]))
+            if dist >= r_bound[s]:
+                continue
+            O = (origin[k, 0], origin[k, 1], origin[k, 2])
+            R = (rot[k, 0], rot[k, 1], rot[k, 2], rot[k, 3], rot[k, 4], rot[k, 5], rot[k, 6],
+                 rot[k, 7], rot[k, 8])
+            semi = (semi_axes[s, 0], semi_axes[s, 1], semi_axes[s, 2], semi_axes[s, 3],
+                    semi_axes[s, 4], semi_axes[s, 5])
+            ov, x, y, z = plane_contact(O, R, semi, blockiness[s, 0], blockiness[s, 1],
+                                        shape_class[s] == SPHERE, plane_point[p, 0],
+                                        plane_point[p, 1], plane_point[p, 2], nx, ny, nz)
+            if ov > 0.0:
+                overlap[k, p] = ov
+                point[k, p, 0] = x
+                point[k, p, 1] = y
+                point[k, p, 2] = z
+                count += 1
+    return count

@@ -1,0 +1,71 @@
+"""Quaternion and rotation helpers as scalar functions (tuples in, tuples out, no allocation).
+
+Conventions: a quaternion is (w, x, y, z), unit, Hamilton product; ``quat_to_rot`` gives the
+body -> world matrix A(q) as a row-major 9-tuple, so ``x_world = A @ x_body``. The paper's Eq. 22
+matrix is the world -> body matrix A(q)^T (PHYSICS.md §0).
+"""
+
+import math
+
+from polysq_cli.kernels._jit import jit
+
+
+@jit
+def quat_to_rot(w, x, y, z):
+    """Row-major body -> world rotation matrix of the unit quaternion (w, x, y, z)."""
+    return (1.0 - 2.0 * (y * y + z * z), 2.0 * (x * y - w * z), 2.0 * (x * z + w * y),
+            2.0 * (x * y + w * z), 1.0 - 2.0 * (x * x + z * z), 2.0 * (y * z - w * x),
+            2.0 * (x * z - w * y), 2.0 * (y * z + w * x), 1.0 - 2.0 * (x * x + y * y))
+
+
+@jit
+def rot_apply(R, vx, vy, vz):
+    """R @ v for a row-major 9-tuple R."""
+    return (R[0] * vx + R[1] * vy + R[2] * vz,
+            R[3] * vx + R[4] * vy + R[5] * vz,
+            R[6] * vx + R[7] * vy + R[8] * vz)
+
+
+@jit
+def rot_apply_t(R, vx, vy, vz):
+    """R^T @ v for a row-major 9-tuple R."""
+    return (R[0] * vx + R[3] * vy + R[6] * vz,
+            R[1] * vx + R[4] * vy + R[7] * vz,
+            R[2] * vx + R[5] * vy + R[8] * vz)
+
+
+@jit
+def rot_mul(A, B):
+    """A @ B for row-major 9-tuples."""
+    return (A[0] * B[0] + A[1] * B[3] + A[2] * B[6], A[0] * B[1] + A[1] * B[4] + A[2] * B[7],
+            A[0] * B[2] + A[1] * B[5] + A[2] * B[8],
+            A[3] * B[0] + A[4] * B[3] + A[5] * B[6], A[3] * B[1] + A[4] * B[4] + A[5] * B[7],
+            A[3] * B[2] + A[4] * B[5] + A[5] * B[8],
+            A[6] * B[0] + A[7] * B[3] + A[8] * B[6], A[6] * B[1] + A[7] * B[4] + A[8] * B[7],
+            A[6] * B[2] + A[7] * B[5] + A[8] * B[8])
+
+
+@jit
+def rot_mul_t(A, B):
+    """A @ B^T for row-major 9-tuples."""
+    return (A[0] * B[0] + A[1] * B[1] + A[2] * B[2], A[0] * B[3] + A[1] * B[4] + A[2] * B[5],
+            A[0] * B[6] + A[1] * B[7] + A[2] * B[8],
+            A[3] * B[0] + A[4] * B[1] + A[5] * B[2], A[3] * B[3] + A[4] * B[4] + A[5] * B[5],
+            A[3] * B[6] + A[4] * B[7] + A[5] * B[8],
+            A[6] * B[0] + A[7] * B[1] + A[8] * B[2], A[6] * B[3] + A[7] * B[4] + A[8] * B[5],
+            A[6] * B[6] + A[7] * B[7] + A[8] * B[8])
+
+
+@jit
+def quat_mul(aw, ax, ay, az, bw, bx, by, bz):
+    """Hamilton product a * b."""
+    return (aw * bw - ax * bx - ay * by - az * bz,
+            aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw)
+
+
+@jit
+def quat_normalize(w, x, y, z):
+    s = 1.0 / math.sqrt(w * w + x * x + y * y + z * z)
+    return (w * s, x * s, y * s, z * s)

@@ -1,0 +1,170 @@
+"""Shape functions of a superquadric octant as scalar kernels (PHYSICS.md §0, §3).
+
+The body is described by its **gauge** g(x) = T^(1/n1) with
+T = (|x/a|^n2 + |y/b|^n2)^(n1/n2) + |z/c|^n1 (paper Eq. 1 is F = T - 1). The gauge is positively
+homogeneous of degree one and convex, so g = s on the body scaled by s about its geometric origin;
+the midway-point conditions written with g have a unique solution (see geom_sq). For a
+poly-superquadric the octant of the point picks a = rx+ or rx-, etc.; g stays C1 across the octant
+planes while its Hessian jumps there.
+
+All functions work in the local geometric frame and return tuples (no allocation).
+"""
+
+import math
+
+from polysq_cli.kernels._jit import jit
+
+# Floor for S = u^n2 + v^n2 on the z axis, where S^(n1/n2 - 2) would be 0 * inf; the products it
+# multiplies vanish there, so any tiny positive value gives the right limit.
+S_FLOOR = 1e-150
+
+
+@jit
+def octant_axes(x, y, z, semi):
+    """(a, b, c) of the octant containing the local point: semi = (rx+, rx-, ry+, ry-, rz+, rz-)."""
+    a = semi[0] if x >= 0.0 else semi[1]
+    b = semi[2] if y >= 0.0 else semi[3]
+    c = semi[4] if z >= 0.0 else semi[5]
+    return a, b, c
+
+
+@jit
+def sq_gauge(x, y, z, a, b, c, n1, n2):
+    """Gauge g of the superquadric with semi-axes a, b, c at the local point (dimensionless)."""
+    u = abs(x) / a
+    v = abs(y) / b
+    w = abs(z) / c
+    if n1 == 2.0 and n2 == 2.0:
+        return math.sqrt(u * u + v * v + w * w)
+    S = u ** n2 + v ** n2
+    return (S ** (n1 / n2) + w ** n1) ** (1.0 / n1)
+
+
+@jit
+def sq_gauge_grad(x, y, z, a, b, c, n1, n2):
+    """Gauge and its gradient (1/m) in the local frame: (g, gx, gy, gz)."""
+    u = abs(x) / a
+    v = abs(y) / b
+    w = abs(z) / c
+    sx = 1.0 if x >= 0.0 else -1.0
+    sy = 1.0 if y >= 0.0 else -1.0
+    sz = 1.0 if z >= 0.0 else -1.0
+    if n1 == 2.0 and n2 == 2.0:
+        g = math.sqrt(u * u + v * v + w * w)
+        if g == 0.0:
+            return 0.0, 0.0, 0.0, 0.0
+        return g, u * sx / (a * g), v * sy / (b * g), w * sz / (c * g)
+    S = max(u ** n2 + v ** n2, S_FLOOR)
+    T = S ** (n1 / n2) + w ** n1
+    if T == 0.0:
+        return 0.0, 0.0, 0.0, 0.0
+    g = T ** (1.0 / n1)
+    # dg = T^(1/n1 - 1) * (S^(n1/n2 - 1) u^(n2-1) sx / a, ..., w^(n1-1) sz / c)
+    k = T ** (1.0 / n1 - 1.0)
+    q = S ** (n1 / n2 - 1.0)
+    return (g, k * q * u ** (n2 - 1.0) * sx / a, k * q * v ** (n2 - 1.0) * sy / b,
+            k * w ** (n1 - 1.0) * sz / c)
+
+
+@jit
+def sq_gauge_hess(x, y, z, a, b, c, n1, n2):
+    """Gauge, gradient and Hessian in the local frame.
+
+    Returns (g, gx, gy, gz, hxx, hyy, hzz, hxy, hxz, hyz), gradient in 1/m and Hessian in 1/m^2.
+    Written as g = h(F) with h = (F + 1)^(1/n1): grad g = h' grad F and
+    hess g = h' hess F + h'' grad F grad F^T.
+    """
+    u = abs(x) / a
+    v = abs(y) / b
+    w = abs(z) / c
+    sx = 1.0 if x >= 0.0 else -1.0
+    sy = 1.0 if y >= 0.0 else -1.0
+    sz = 1.0 if z >= 0.0 else -1.0
+    if n1 == 2.0 and n2 == 2.0:
+        # Ellipsoid: integer powers only.
+        T = u * u + v * v + w * w
+        if T == 0.0:
+            return 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+        g = math.sqrt(T)
+        fx = 2.0 * u * sx / a
+        fy = 2.0 * v * sy / b
+        fz = 2.0 * w * sz / c
+        fxx = 2.0 / (a * a)
+        fyy = 2.0 / (b * b)
+        fzz = 2.0 / (c * c)
+        fxy = 0.0
+        h1 = 0.5 / g
+        h2 = -0.25 / (g * T)
+    else:
+        un = u ** (n2 - 2.0)
+        vn = v ** (n2 - 2.0)
+        wn = w ** (n1 - 2.0)
+        S = max(u * u * un + v * v * vn, S_FLOOR)
+        k = n1 / n2
+        Sk1 = S ** (k - 1.0)
+        Sk2 = Sk1 / S
+        T = S * Sk1 + w * w * wn
+        if T == 0.0:
+            return 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+        g = T ** (1.0 / n1)
+        du = u * un  # u^(n2-1)
+        dv = v * vn
+        fx = n1 * Sk1 * du * sx / a
+        fy = n1 * Sk1 * dv * sy / b
+        fz = n1 * w * wn * sz / c
+        fxx = n1 / (a * a) * ((n1 - n2) * Sk2 * du * du + (n2 - 1.0) * Sk1 * un)
+        fyy = n1 / (b * b) * ((n1 - n2) * Sk2 * dv * dv + (n2 - 1.0) * Sk1 * vn)
+        fzz = n1 * (n1 - 1.0) * wn / (c * c)
+        fxy = n1 * (n1 - n2) * Sk2 * du * dv * sx * sy / (a * b)
+        h1 = g / (n1 * T)
+        h2 = (1.0 / n1) * (1.0 / n1 - 1.0) * g / (T * T)
+    return (g, h1 * fx, h1 * fy, h1 * fz,
+            h1 * fxx + h2 * fx * fx, h1 * fyy + h2 * fy * fy, h1 * fzz + h2 * fz * fz,
+            h1 * fxy + h2 * fx * fy, h2 * fx * fz, h2 * fy * fz)
+
+
+@jit
+def polysq_gauge_grad(x, y, z, semi, n1, n2):
+    """Piecewise gauge and gradient of a poly-superquadric at a local point."""
+    a, b, c = octant_axes(x, y, z, semi)
+    return sq_gauge_grad(x, y, z, a, b, c, n1, n2)
+
+
+@jit
+def polysq_support(ux, uy, uz, semi, n1, n2):
+    """Support point: the point of the body maximising u . x, for a local direction u (PHYSICS §3).
+
+    Exact for a poly-superquadric: the octant is picked by the signs of u. Needs n1, n2 > 1.
+    Returns the local point (x, y, z), m.
+    """
+    a = semi[0] if ux >= 0.0 else semi[1]
+    b = semi[2] if uy >= 0.0 else semi[3]
+    c = semi[4] if uz >= 0.0 else semi[5]
+    p1 = a * abs(ux)
+    p2 = b * abs(uy)
+    p3 = c * abs(uz)
+    top = max(p1, p2, p3)
+    if top == 0.0:
+        return 0.0, 0.0, 0.0
+    p1 /= top
+    p2 /= top
+    p3 /= top
+    q1 = n1 / (n1 - 1.0)
+    q2 = n2 / (n2 - 1.0)
+    S = p1 ** q2 + p2 ** q2
+    if S > 0.0:
+        P = S ** (1.0 / q2)
+        T = P ** q1 + p3 ** q1
+        t1 = T ** (1.0 / n1)
+        rho = P ** (1.0 / (n1 - 1.0)) / t1
+        sn = S ** (1.0 / n2)
+        X = rho * p1 ** (1.0 / (n2 - 1.0)) / sn
+        Y = rho * p2 ** (1.0 / (n2 - 1.0)) / sn
+    else:
+        T = p3 ** q1
+        t1 = T ** (1.0 / n1)
+        X = 0.0
+        Y = 0.0
+    W = p3 ** (1.0 / (n1 - 1.0)) / t1
+    return (a * X if ux >= 0.0 else -a * X, b * Y if uy >= 0.0 else -b * Y,
+            c * W if uz >= 0.0 else -c * W)

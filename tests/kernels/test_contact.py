@@ -1,0 +1,197 @@
+"""Particle-particle contact geometry against independent references.
+
+References: closed forms for spheres; the minimum translational distance (MTD) from support
+functions (tests/reference/contact_ref.py) for everything else; and the class ladder itself
+(each fast path against the general poly-superquadric kernel on the same bodies).
+"""
+
+import math
+import zlib
+
+import numpy as np
+import pytest
+
+from polysq_cli.api import Shape, contact
+from polysq_cli.kernels.constants import N_HIST, ST_CONVERGED
+from polysq_cli.kernels.geom_pairs import geom_polysq_polysq, geom_sphere_sphere, geom_sq_sq
+from polysq_cli.state.shapes import Shapes
+from tests.reference.contact_ref import pose_at_depth, pose_with_mtd
+
+D = 0.005
+
+
+def make_rng(*key):
+    """A generator seeded from the test's own parameters, so each test is reproducible alone."""
+    return np.random.default_rng(zlib.crc32(repr(key).encode()))  # volume-equivalent diameter, m
+
+
+def run_kernel(kernel, shapes, origins, rots, pairs, hist=None, tol=1e-12):
+    """Call a pair-class kernel on explicit bodies; returns dict of outputs."""
+    table = Shapes.from_shapes(shapes)
+    n = len(pairs)
+    pair_i = np.array([p[0] for p in pairs], dtype=np.int64)
+    pair_j = np.array([p[1] for p in pairs], dtype=np.int64)
+    out = dict(touch=np.zeros(n, bool), overlap=np.zeros(n), normal=np.zeros((n, 3)),
+               point=np.zeros((n, 3)), status=np.zeros(n, np.int64), iters=np.zeros(n, np.int64))
+    hist = np.zeros((n, N_HIST)) if hist is None else hist
+    fails = kernel(np.arange(n, dtype=np.int64), pair_i, pair_j, np.asarray(origins, float),
+                   np.asarray(rots, float).reshape(-1, 9), np.arange(len(shapes), dtype=np.int64)
+                   if len(shapes) == len(origins) else np.zeros(len(origins), np.int64),
+                   table.semi_axes, table.blockiness, table.r_bound, hist, tol, 50,
+                   out["touch"], out["overlap"], out["normal"], out["point"], out["status"],
+                   out["iters"])
+    out["failures"] = fails
+    out["hist"] = hist
+    return out
+
+
+def random_rotation(rng):
+    q = rng.normal(size=4)
+    q /= np.linalg.norm(q)
+    w, x, y, z = q
+    R = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+                  [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+                  [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
+    return q, R
+
+
+def test_spheres_closed_form():
+    a = Shape.superquadric(0.002, 0.002, 0.002)
+    b = Shape.superquadric(0.003, 0.003, 0.003)
+    u = np.array([0.3, -0.5, 0.8])
+    u /= np.linalg.norm(u)
+    d = 0.0049
+    c = contact(a, (0.01, 0, 0), (1, 0, 0, 0), b, np.array([0.01, 0, 0]) + d * u, (0, 1, 0, 0))
+    assert c.converged and c.iterations == 0
+    assert c.overlap == pytest.approx(0.0001, rel=1e-12)
+    assert np.allclose(c.normal, u, atol=1e-15)
+    assert np.allclose(c.point, np.array([0.01, 0, 0]) + 0.4 * d * u, atol=1e-15)
+    assert contact(a, (0, 0, 0), (1, 0, 0, 0), b, 0.00501 * u, (1, 0, 0, 0)) is None
+
+
+LADDER = [
+    # (shape as sphere-class, as sq-class twin, as polysq-class twin): same body each time.
+    ("sphere", (1, 1, 1, 1, 1, 1), 2, 2),
+    ("ellipsoid", (0.6, 0.6, 0.8, 0.8, 1.0, 1.0), 2, 2),
+    ("sq n=4", (0.9, 0.9, 0.7, 0.7, 1.0, 1.0), 4, 4),
+    ("cylinder", (1, 1, 1, 1, 1, 1), 6, 2),
+    ("cube n=10", (1, 1, 1, 1, 1, 1), 10, 10),
+]
+
+
+@pytest.mark.parametrize("name,semi,n1,n2", LADDER, ids=[x[0] for x in LADDER])
+def test_fast_paths_agree_with_the_general_kernel(name, semi, n1, n2):
+    """Every rung of the ladder gives the same contact as the poly-superquadric kernel."""
+    rng = make_rng("ladder", name)
+    scale = 0.0025
+    shape = Shape(*(scale * np.array(semi)), n1=n1, n2=n2)
+    other = Shape(*(scale * np.array([0.8, 0.8, 1.1, 1.1, 0.9, 0.9])), n1=n1, n2=n2) \
+        if name != "sphere" else Shape.superquadric(0.002, 0.002, 0.002)
+    origins, rots, pairs = [], [], []
+    count = 0
+    while count < 200:
+        bi, bj, _, _ = pose_at_depth(rng, (tuple(shape.semi_axes), n1, n2),
+                                     (tuple(other.semi_axes), n1, n2),
+                                     rng.uniform(0.001, 0.02) * D)
+        origins += [bi[0], bj[0]]
+        rots += [bi[1], bj[1]]
+        pairs.append((2 * count, 2 * count + 1))
+        count += 1
+    shapes = [shape, other] * count
+    general = run_kernel(geom_polysq_polysq, shapes, origins, rots, pairs)
+    fast = run_kernel(geom_sphere_sphere if name == "sphere" else geom_sq_sq, shapes, origins,
+                      rots, pairs)
+    assert general["failures"] == 0 and fast["failures"] == 0
+    assert np.array_equal(general["touch"], fast["touch"])
+    assert general["touch"].sum() >= 8
+    t = general["touch"]
+    assert np.allclose(fast["overlap"][t], general["overlap"][t], rtol=1e-9, atol=0)
+    assert np.allclose(fast["normal"][t], general["normal"][t], rtol=0, atol=1e-9)
+    assert np.allclose(fast["point"][t], general["point"][t], rtol=0, atol=1e-9 * D)
+
+
+CASES = [
+    ("ellipsoids", Shape.preset("ellipsoid", d_eq=D), Shape.superquadric(1, 0.5, 0.7).with_d_eq(D)),
+    ("sq n=4", Shape.preset("sphere", d_eq=D, blockiness=4), Shape.preset("cube", d_eq=D)),
+    ("cubes n=6", Shape.preset("cube", d_eq=D), Shape.preset("cube", d_eq=D)),
+    ("sq n=10", Shape.preset("sphere", d_eq=D, blockiness=10), Shape.preset("cylinder", d_eq=D)),
+    ("rods 1:5", Shape.superquadric(1, 0.2, 0.2, 4, 4).with_d_eq(D),
+     Shape.superquadric(0.2, 1, 0.2, 2, 2).with_d_eq(D)),
+    ("pebbles", Shape.preset("pebble", d_eq=D), Shape.preset("pebble", d_eq=D)),
+    ("pebble n=6 / eighth ellipsoid", Shape.preset("pebble", d_eq=D, blockiness=6),
+     Shape.preset("eighth_ellipsoid", d_eq=D)),
+    ("hemispheres", Shape.preset("hemisphere", d_eq=D), Shape.preset("hemisphere", d_eq=D)),
+]
+
+
+@pytest.mark.parametrize("name,si,sj", CASES, ids=[c[0] for c in CASES])
+def test_overlap_and_normal_against_minimum_translational_distance(name, si, sj):
+    """Small overlaps (0.1-2 % of d_eq): overlap within 5 %, normal within 2 degrees."""
+    rng = make_rng("mtd", name)
+    checked = 0
+    for _ in range(8):
+        depth = rng.uniform(0.001, 0.02) * D
+        bi, bj, qi, qj, dep, u = pose_with_mtd(rng, (tuple(si.semi_axes), si.n1, si.n2),
+                                               (tuple(sj.semi_axes), sj.n1, sj.n2), depth)
+        c = contact(si, bi[0], qi, sj, bj[0], qj)
+        assert c is not None and c.converged
+        assert c.overlap == pytest.approx(dep, rel=0.05)
+        angle = math.degrees(math.acos(min(1.0, float(c.normal @ u))))
+        # The 0.01 mm rim of the hemisphere is a near-edge: rim-on-rim normals are set by the
+        # gauges' gradients between two edges and may differ a little more from the MTD.
+        assert angle < (4.0 if name == "hemispheres" else 2.0)
+        # Swapping the bodies flips the normal and keeps overlap and point.
+        s = contact(sj, bj[0], qj, si, bi[0], qi)
+        assert s.overlap == pytest.approx(c.overlap, rel=1e-8)
+        assert np.allclose(s.normal, -c.normal, atol=1e-8)
+        # A rigid motion of both bodies rotates the normal and keeps the overlap.
+        qr, R = random_rotation(rng)
+        shift = rng.normal(size=3) * 0.01
+        def moved(q, o):
+            from polysq_cli.kernels.quat import quat_mul
+            return quat_mul(*qr, *q), R @ o + shift
+        qa, oa = moved(qi, bi[0])
+        qb, ob = moved(qj, bj[0])
+        m = contact(si, oa, qa, sj, ob, qb)
+        assert m.overlap == pytest.approx(c.overlap, rel=1e-8)
+        assert np.allclose(m.normal, R @ c.normal, atol=1e-8)
+        assert np.allclose(m.point, R @ c.point + shift, atol=1e-10)
+        checked += 1
+    assert checked == 8
+
+
+@pytest.mark.parametrize("name,si,sj", CASES, ids=[c[0] for c in CASES])
+def test_separated_bodies_never_touch(name, si, sj):
+    rng = make_rng("separated", name)
+    for _ in range(20):
+        gap = rng.uniform(1e-6, 0.05) * D
+        bi, bj, qi, qj = pose_at_depth(rng, (tuple(si.semi_axes), si.n1, si.n2),
+                                       (tuple(sj.semi_axes), sj.n1, sj.n2), -gap)
+        assert contact(si, bi[0], qi, sj, bj[0], qj) is None
+
+
+@pytest.mark.parametrize("name,si,sj", CASES, ids=[c[0] for c in CASES])
+def test_warm_start_gives_the_cold_answer_and_no_failures(name, si, sj):
+    """Random near-contact poses: no failure, no NaN; a warm restart reproduces the answer."""
+    rng = make_rng("warm", name)
+    n = 150
+    origins, rots, pairs = [], [], []
+    for k in range(n):
+        bi, bj, _, _ = pose_at_depth(rng, (tuple(si.semi_axes), si.n1, si.n2),
+                                     (tuple(sj.semi_axes), sj.n1, sj.n2),
+                                     rng.uniform(-0.02, 0.05) * D)
+        origins += [bi[0], bj[0]]
+        rots += [bi[1], bj[1]]
+        pairs.append((2 * k, 2 * k + 1))
+    shapes = [si, sj] * n
+    kernel = geom_polysq_polysq if max(si.shape_class, sj.shape_class) == 3 else geom_sq_sq
+    cold = run_kernel(kernel, shapes, origins, rots, pairs)
+    assert cold["failures"] == 0
+    assert np.all(np.isfinite(cold["overlap"])) and np.all(np.isfinite(cold["normal"]))
+    warm = run_kernel(kernel, shapes, origins, rots, pairs, hist=cold["hist"].copy())
+    assert np.array_equal(warm["touch"], cold["touch"])
+    t = cold["touch"]
+    assert np.allclose(warm["overlap"][t], cold["overlap"][t], rtol=1e-8, atol=1e-9 * D)
+    assert np.allclose(warm["normal"][t], cold["normal"][t], atol=1e-8)
+    assert warm["iters"][t].sum() <= cold["iters"][t].sum()
+    assert np.all(cold["status"] != ST_CONVERGED + 1)
