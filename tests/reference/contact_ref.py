@@ -98,26 +98,34 @@ def pose_at_depth(rng, body_i_shape, body_j_shape, depth):
     return (np.zeros(3), Ri, *body_i_shape), (Oj, Rj, *body_j_shape), qi, qj
 
 
-def pose_with_mtd(rng, body_i_shape, body_j_shape, depth, n_dirs: int = 4000):
-    """A random pose whose reference MTD depth equals ``depth`` (to 1e-3 relative): random
-    orientations, a random direction e for the offset of body j, and the distance along e found
-    by the secant method on the MTD depth (which grows as the bodies approach).
-    Returns (body_i, body_j, qi, qj, mtd_depth, normal)."""
-    bi, bj, qi, qj = pose_at_depth(rng, body_i_shape, body_j_shape, depth)
-    s1 = float(np.linalg.norm(bj[0]))
-    e = bj[0] / s1
+def place_at_depth(body_i, Rj, body_j_shape, e, depth, n_dirs: int = 4000):
+    """Origin of body j (orientation Rj) on the ray from body i's origin along the unit e such
+    that the reference MTD depth equals ``depth`` (secant method, to 1e-3 relative)."""
+    e = np.asarray(e, float) / np.linalg.norm(e)
 
     def depth_at(s):
-        return mtd(bi, (s * e, bj[1], *body_j_shape), n_dirs)
+        return mtd(body_i, (body_i[0] + s * e, Rj, *body_j_shape), n_dirs)[0] - depth
 
-    f1 = depth_at(s1)[0] - depth
+    hi = support_value(e[None], body_i[0], body_i[1], *body_i[2:])[0] - e @ body_i[0]
+    hj = support_value(-e[None], np.zeros(3), Rj, *body_j_shape)[0]
+    s1 = hi + hj - depth
+    f1 = depth_at(s1)
     s0 = s1 - 2.0 * abs(f1) - depth
-    f0 = depth_at(s0)[0] - depth
+    f0 = depth_at(s0)
     for _ in range(30):
         if abs(f1) <= 1e-3 * depth or f1 == f0:
             break
         s0, s1, f0 = s1, s1 - f1 * (s1 - s0) / (f1 - f0), f1
-        f1 = depth_at(s1)[0] - depth
-    bj = (s1 * e, bj[1], *body_j_shape)
+        f1 = depth_at(s1)
+    return body_i[0] + s1 * e
+
+
+def pose_with_mtd(rng, body_i_shape, body_j_shape, depth, n_dirs: int = 4000):
+    """A random pose whose reference MTD depth equals ``depth`` (to 1e-3 relative): random
+    orientations, a random direction e for the offset of body j, and the distance along e from
+    ``place_at_depth``. Returns (body_i, body_j, qi, qj, mtd_depth, normal)."""
+    bi, bj, qi, qj = pose_at_depth(rng, body_i_shape, body_j_shape, depth)
+    origin = place_at_depth(bi, bj[1], body_j_shape, bj[0], depth, n_dirs)
+    bj = (origin, bj[1], *body_j_shape)
     dep, u = mtd(bi, bj, n_dirs)
     return bi, bj, qi, qj, dep, u
