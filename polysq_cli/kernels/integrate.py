@@ -1,0 +1,308 @@
+"""Time integration: velocity Verlet for translation, NO_SQUISH for rotation (PHYSICS.md §8).
+
+State per particle, all at the mass centre G: ``pos`` (m) and ``vel`` (m/s) in the world frame,
+``quat`` the unit quaternion (w, x, y, z) of the principal frame P -> world (A_P = quat_to_rot),
+``angmom`` the angular momentum L about G in the WORLD frame (kg m^2/s), ``inertia`` the principal
+moments (I_1, I_2, I_3) of axes e_1, e_2, e_3 of P, in any order (the scheme never sorts them).
+
+One step of size dt, with F and tau the totals of the current step (world, about G):
+
+1. ``integrate_first_half``: v += dt/2 (F/m + g); L += dt/2 tau; x += dt v; then, with
+   L_b = A_P^T L, the exact free rotations about the body axes in the order
+   (3, dt/2), (2, dt/2), (1, dt), (2, dt/2), (3, dt/2) (Dullweber-Leimkuhler-McLachlan
+   splitting). Each one turns q by theta = L_b,k dt_k / I_k about e_k (q <- q * (cos theta/2,
+   sin theta/2 e_k)) and L_b by -theta about e_k, so that L = A_P L_b is unchanged: the kernel
+   keeps the world L it holds, which is then conserved exactly (to the last bit) without torque.
+   q is renormalised (round-off only).
+2. Forces and torques of the new configuration; ``angular_velocity`` gives omega = A_P (L_b / I).
+3. ``integrate_second_half``: v += dt/2 (F/m + g); L += dt/2 tau.
+
+The scheme is symplectic and time-reversible: energy errors are O(dt^2) and bounded. The per-
+particle math is in scalar functions (``free_rotation``, ``no_squish_rotate``) so that a GPU path
+only rewrites the outer loops (DESIGN.md §8). Particles are independent, so the ``prange`` loops
+give the same bits on any number of threads. Inactive particles are not touched at all.
+"""
+
+import math
+
+import numba
+
+from polysq_cli.kernels._jit import jit
+from polysq_cli.kernels.quat import quat_normalize, quat_to_rot, rot_apply, rot_apply_t
+
+
+@jit
+def free_rotation(axis, h, inertia_k, qw, qx, qy, qz, lx, ly, lz):
+    """Exact flow of the free rotor T_k = L_k^2 / (2 I_k) about one principal axis.
+
+    Parameters
+    ----------
+    axis : int
+        0, 1 or 2 for e_1, e_2, e_3 of the principal frame.
+    h : float
+        Duration of the sub-step, s.
+    inertia_k : float
+        Principal moment I_k about that axis, kg m^2, > 0.
+    qw, qx, qy, qz : float
+        Unit quaternion, principal frame -> world.
+    lx, ly, lz : float
+        Angular momentum in the principal (body) frame, kg m^2/s.
+
+    Returns
+    -------
+    (qw, qx, qy, qz, lx, ly, lz) : tuple of float
+        q * (cos theta/2, sin theta/2 e_k) and L_b turned by -theta about e_k, with
+        theta = L_b,k h / I_k (rad). A_P L_b, the world angular momentum, is unchanged.
+    """
+    if axis == 0:
+        theta = lx * h / inertia_k
+    elif axis == 1:
+        theta = ly * h / inertia_k
+    else:
+        theta = lz * h / inertia_k
+    c = math.cos(theta)
+    s = math.sin(theta)
+    ch = math.cos(0.5 * theta)
+    sh = math.sin(0.5 * theta)
+    # Hamilton product q * (ch, sh e_k) written out for each axis.
+    if axis == 0:
+        return (qw * ch - qx * sh, qx * ch + qw * sh, qy * ch + qz * sh, qz * ch - qy * sh,
+                lx, c * ly + s * lz, c * lz - s * ly)
+    if axis == 1:
+        return (qw * ch - qy * sh, qx * ch - qz * sh, qy * ch + qw * sh, qz * ch + qx * sh,
+                c * lx - s * lz, ly, c * lz + s * lx)
+    return (qw * ch - qz * sh, qx * ch + qy * sh, qy * ch - qx * sh, qz * ch + qw * sh,
+            c * lx + s * ly, c * ly - s * lx, lz)
+
+
+@jit
+def no_squish_rotate(dt, qw, qx, qy, qz, lx, ly, lz, i1, i2, i3):
+    """Free-rotation part of one NO_SQUISH step (PHYSICS.md §8, step 2 and 3).
+
+    Parameters
+    ----------
+    dt : float
+        Time step, s.
+    qw, qx, qy, qz : float
+        Unit quaternion, principal frame -> world, at the start of the drift.
+    lx, ly, lz : float
+        Angular momentum in the principal frame, kg m^2/s (L_b = A_P^T L after the half kick).
+    i1, i2, i3 : float
+        Principal moments about e_1, e_2, e_3, kg m^2, > 0, any order.
+
+    Returns
+    -------
+    (qw, qx, qy, qz, lx, ly, lz) : tuple of float
+        The renormalised quaternion after the sequence (3, dt/2), (2, dt/2), (1, dt), (2, dt/2),
+        (3, dt/2) of exact free rotations, and L_b in the new principal frame.
+    """
+    h = 0.5 * dt
+    qw, qx, qy, qz, lx, ly, lz = free_rotation(2, h, i3, qw, qx, qy, qz, lx, ly, lz)
+    qw, qx, qy, qz, lx, ly, lz = free_rotation(1, h, i2, qw, qx, qy, qz, lx, ly, lz)
+    qw, qx, qy, qz, lx, ly, lz = free_rotation(0, dt, i1, qw, qx, qy, qz, lx, ly, lz)
+    qw, qx, qy, qz, lx, ly, lz = free_rotation(1, h, i2, qw, qx, qy, qz, lx, ly, lz)
+    qw, qx, qy, qz, lx, ly, lz = free_rotation(2, h, i3, qw, qx, qy, qz, lx, ly, lz)
+    qw, qx, qy, qz = quat_normalize(qw, qx, qy, qz)
+    return qw, qx, qy, qz, lx, ly, lz
+
+
+@jit
+def body_angular_velocity(qw, qx, qy, qz, lx, ly, lz, i1, i2, i3):
+    """World angular velocity omega = A_P (L_b / I) with L_b = A_P^T L.
+
+    Parameters
+    ----------
+    qw, qx, qy, qz : float
+        Unit quaternion, principal frame -> world.
+    lx, ly, lz : float
+        Angular momentum about the mass centre, world frame, kg m^2/s.
+    i1, i2, i3 : float
+        Principal moments, kg m^2, > 0.
+
+    Returns
+    -------
+    (wx, wy, wz) : tuple of float
+        Angular velocity, world frame, rad/s.
+    """
+    A = quat_to_rot(qw, qx, qy, qz)
+    bx, by, bz = rot_apply_t(A, lx, ly, lz)
+    return rot_apply(A, bx / i1, by / i2, bz / i3)
+
+
+@jit
+def rotational_energy(qw, qx, qy, qz, lx, ly, lz, i1, i2, i3):
+    """Rotational kinetic energy sum_k L_b,k^2 / (2 I_k), J, of world L (kg m^2/s)."""
+    A = quat_to_rot(qw, qx, qy, qz)
+    bx, by, bz = rot_apply_t(A, lx, ly, lz)
+    return 0.5 * (bx * bx / i1 + by * by / i2 + bz * bz / i3)
+
+
+@jit(parallel=True)
+def integrate_first_half(dt, pos, vel, quat, angmom, force, torque, mass, inertia, active,
+                         gravity):
+    """First half of a velocity Verlet / NO_SQUISH step: half kick, drift, free rotations.
+
+    Parameters
+    ----------
+    dt : float
+        Time step, s.
+    pos : (N, 3) float64, written
+        Mass-centre positions, world frame, m; advanced by dt v_{n+1/2}.
+    vel : (N, 3) float64, written
+        Mass-centre velocities, world frame, m/s; advanced to v_{n+1/2}.
+    quat : (N, 4) float64, written
+        Unit quaternions (w, x, y, z), principal frame -> world; advanced and renormalised.
+    angmom : (N, 3) float64, written
+        Angular momentum about the mass centre, world frame, kg m^2/s; advanced to L_{n+1/2}
+        (the free rotations leave the world L unchanged).
+    force : (N, 3) float64
+        Total force of the current step, world frame, N (gravity not included).
+    torque : (N, 3) float64
+        Total torque about the mass centre of the current step, world frame, N m.
+    mass : (N,) float64
+        Masses, kg, > 0.
+    inertia : (N, 3) float64
+        Principal moments about e_1, e_2, e_3 of the principal frame, kg m^2, > 0, any order.
+    active : (N,) bool
+        Inactive particles are left untouched.
+    gravity : 3-tuple of float or (3,) float64
+        Gravitational acceleration, world frame, m/s^2 (adds mass * g to the force).
+    """
+    h = 0.5 * dt
+    gx = float(gravity[0])
+    gy = float(gravity[1])
+    gz = float(gravity[2])
+    for k in numba.prange(pos.shape[0]):
+        if not active[k]:
+            continue
+        inv_m = 1.0 / mass[k]
+        vx = vel[k, 0] + h * (force[k, 0] * inv_m + gx)
+        vy = vel[k, 1] + h * (force[k, 1] * inv_m + gy)
+        vz = vel[k, 2] + h * (force[k, 2] * inv_m + gz)
+        vel[k, 0] = vx
+        vel[k, 1] = vy
+        vel[k, 2] = vz
+        pos[k, 0] += dt * vx
+        pos[k, 1] += dt * vy
+        pos[k, 2] += dt * vz
+        lx = angmom[k, 0] + h * torque[k, 0]
+        ly = angmom[k, 1] + h * torque[k, 1]
+        lz = angmom[k, 2] + h * torque[k, 2]
+        angmom[k, 0] = lx
+        angmom[k, 1] = ly
+        angmom[k, 2] = lz
+        qw = quat[k, 0]
+        qx = quat[k, 1]
+        qy = quat[k, 2]
+        qz = quat[k, 3]
+        A = quat_to_rot(qw, qx, qy, qz)
+        bx, by, bz = rot_apply_t(A, lx, ly, lz)
+        qw, qx, qy, qz, bx, by, bz = no_squish_rotate(dt, qw, qx, qy, qz, bx, by, bz,
+                                                      inertia[k, 0], inertia[k, 1],
+                                                      inertia[k, 2])
+        quat[k, 0] = qw
+        quat[k, 1] = qx
+        quat[k, 2] = qy
+        quat[k, 3] = qz
+
+
+@jit(parallel=True)
+def integrate_second_half(dt, vel, angmom, force, torque, mass, active, gravity):
+    """Second half kick of a velocity Verlet / NO_SQUISH step, with the new forces.
+
+    Parameters
+    ----------
+    dt : float
+        Time step, s.
+    vel : (N, 3) float64, written
+        Velocities, world frame, m/s; v_{n+1/2} in, v_{n+1} out.
+    angmom : (N, 3) float64, written
+        Angular momentum about the mass centre, world frame, kg m^2/s; L_{n+1/2} in, L_{n+1} out.
+    force : (N, 3) float64
+        Total force at the new positions, world frame, N (gravity not included).
+    torque : (N, 3) float64
+        Total torque about the mass centre at the new positions, world frame, N m.
+    mass : (N,) float64
+        Masses, kg, > 0.
+    active : (N,) bool
+        Inactive particles are left untouched.
+    gravity : 3-tuple of float or (3,) float64
+        Gravitational acceleration, world frame, m/s^2.
+    """
+    h = 0.5 * dt
+    gx = float(gravity[0])
+    gy = float(gravity[1])
+    gz = float(gravity[2])
+    for k in numba.prange(vel.shape[0]):
+        if not active[k]:
+            continue
+        inv_m = 1.0 / mass[k]
+        vel[k, 0] += h * (force[k, 0] * inv_m + gx)
+        vel[k, 1] += h * (force[k, 1] * inv_m + gy)
+        vel[k, 2] += h * (force[k, 2] * inv_m + gz)
+        angmom[k, 0] += h * torque[k, 0]
+        angmom[k, 1] += h * torque[k, 1]
+        angmom[k, 2] += h * torque[k, 2]
+
+
+@jit(parallel=True)
+def angular_velocity(quat, angmom, inertia, omega):
+    """World angular velocity of every particle, omega = A_P (L_b / I), L_b = A_P^T L.
+
+    Parameters
+    ----------
+    quat : (N, 4) float64
+        Unit quaternions (w, x, y, z), principal frame -> world.
+    angmom : (N, 3) float64
+        Angular momentum about the mass centre, world frame, kg m^2/s.
+    inertia : (N, 3) float64
+        Principal moments about e_1, e_2, e_3, kg m^2, > 0, any order.
+    omega : (N, 3) float64, written
+        Angular velocity, world frame, rad/s (every row, active or not).
+    """
+    for k in numba.prange(quat.shape[0]):
+        wx, wy, wz = body_angular_velocity(quat[k, 0], quat[k, 1], quat[k, 2], quat[k, 3],
+                                           angmom[k, 0], angmom[k, 1], angmom[k, 2],
+                                           inertia[k, 0], inertia[k, 1], inertia[k, 2])
+        omega[k, 0] = wx
+        omega[k, 1] = wy
+        omega[k, 2] = wz
+
+
+@jit
+def kinetic_energy(vel, quat, angmom, mass, inertia, active):
+    """Total translational and rotational kinetic energy of the active particles.
+
+    Summed serially in index order, so the result does not depend on the thread count.
+
+    Parameters
+    ----------
+    vel : (N, 3) float64
+        Velocities, world frame, m/s.
+    quat : (N, 4) float64
+        Unit quaternions (w, x, y, z), principal frame -> world.
+    angmom : (N, 3) float64
+        Angular momentum about the mass centre, world frame, kg m^2/s.
+    mass : (N,) float64
+        Masses, kg.
+    inertia : (N, 3) float64
+        Principal moments, kg m^2, > 0.
+    active : (N,) bool
+        Only active particles are counted.
+
+    Returns
+    -------
+    (translational, rotational) : tuple of float
+        sum m |v|^2 / 2 and sum_k L_b,k^2 / (2 I_k), J.
+    """
+    e_trans = 0.0
+    e_rot = 0.0
+    for k in range(vel.shape[0]):
+        if not active[k]:
+            continue
+        e_trans += 0.5 * mass[k] * (vel[k, 0] * vel[k, 0] + vel[k, 1] * vel[k, 1]
+                                    + vel[k, 2] * vel[k, 2])
+        e_rot += rotational_energy(quat[k, 0], quat[k, 1], quat[k, 2], quat[k, 3],
+                                   angmom[k, 0], angmom[k, 1], angmom[k, 2],
+                                   inertia[k, 0], inertia[k, 1], inertia[k, 2])
+    return e_trans, e_rot
