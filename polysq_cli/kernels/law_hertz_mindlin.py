@@ -1,0 +1,409 @@
+"""Nonlinear Hertz-Mindlin contact law with damping, Coulomb cap and rolling friction.
+
+Source: the paper's Table 1, read as in PHYSICS.md §7 (dimensionally consistent damping). One
+scalar function ``hertz_mindlin`` evaluates one contact (tuples and scalars, no allocation, so it
+can later be compiled as a CUDA device function); the array kernels loop over contact rows:
+
+* ``law_hertz_mindlin``: particle-particle rows of the contact table,
+* ``law_hertz_mindlin_wall``: particle-wall rows (the wall is body i, of infinite mass and radius),
+* ``reduce_forces`` / ``reduce_wall_forces``: per-contact results summed onto particles serially
+  in row order, so the sums are deterministic.
+
+Conventions. n is the unit normal from body i to body j. v_rel is the velocity of j relative to i
+at the contact point, so v_n = v_rel . n > 0 means separating and delta_dot = -v_n. The force
+returned is the force ON BODY j; body i gets its negative. The tangential spring (history columns
+H_SHEAR_X..Z, world frame, m) is the accumulated tangential displacement of j relative to i.
+Material parameters come from a pair table whose columns are named in ``law_params``.
+"""
+
+import math
+
+from polysq_cli.kernels._jit import jit
+from polysq_cli.kernels.constants import H_SHEAR_X, H_SHEAR_Y, H_SHEAR_Z
+from polysq_cli.kernels.law_params import (P_ALLOW_TENSION, P_C_N, P_C_T, P_ESTAR, P_MU_R,
+                                           P_MU_S, P_NU)
+
+# A spring whose projection onto the new tangent plane keeps less than 1e-10 of its length was
+# (numerically) parallel to the new normal: it has no tangential direction left and is dropped.
+_PROJ_MIN2 = 1e-20
+
+
+@jit
+def hertz_mindlin(delta, n, v_rel, w_rel, m_eff, r_eff, r_i, r_j, e_star, mu_s, mu_r, c_n, c_t,
+                  nu, spring, dt, allow_tension):
+    """One contact of the Hertz-Mindlin law (paper Table 1, PHYSICS.md §7).
+
+    Parameters
+    ----------
+    delta : float, normal overlap (m); delta <= 0 (or NaN) returns zeros and a zero spring.
+    n : 3-tuple, unit normal from body i to body j (world).
+    v_rel : 3-tuple, velocity of j relative to i at the contact point (m/s, world).
+    w_rel : 3-tuple, omega_i - omega_j (rad/s, world), for the rolling torque.
+    m_eff, r_eff : m* (kg) and R* (m).
+    r_i, r_j : rolling radii of i and j (m; the volume-equivalent radii).
+    e_star, mu_s, mu_r, c_n, c_t, nu : E* (Pa), sliding and rolling friction, normal and
+        tangential damping coefficients, Poisson ratio (< 1) of the pair.
+    spring : 3-tuple, tangential spring of the previous step (m, world).
+    dt : float, time step (s).
+    allow_tension : bool, False clips the total normal force at zero (no cohesion).
+
+    Returns
+    -------
+    (force, torque_i, torque_j, spring, sliding): force on j (N, 3-tuple; on i it is the
+    negative); rolling torques on i and j (N m, 3-tuples; the torques of the force about the
+    mass centres are added by the caller); the new spring (m, 3-tuple); sliding (bool, True when
+    the Coulomb limit is active).
+
+    Notes
+    -----
+    Normal: F_n^e = 4/3 E* sqrt(R*) delta^(3/2) along +n. Damping, read dimensionally
+    consistently: F_n^d = -C_n sqrt(8 m* E* sqrt(R* delta)) v_n n. Since
+    dF_n^e/d delta = 2 E* sqrt(R* delta) = k_n, this is C_n * 2 sqrt(m* k_n) * delta_dot: C_n is
+    the fraction of critical damping of the current normal stiffness (LIGGGHTS' -sqrt(5/6) beta).
+    The literal Table-1 grouping sqrt(8 m* E* sqrt(R*) delta) is not a damping coefficient in
+    kg/s. The total F_n = F_n^e + F_n^d is clipped at zero unless ``allow_tension``; the clipped
+    law has a larger e than exp(-pi gamma / sqrt(5 - gamma^2)) (law_params).
+
+    Tangential spring (LIGGGHTS convention): the old spring is first rotated onto the current
+    tangent plane by removing its normal component and rescaling it to its old length, then
+    incremented by v_t dt, v_t = v_rel - v_n n. With delta_t,max = mu_s (2 - nu) / (2 (1 - nu))
+    delta and s = min(|delta_t|, delta_t,max) / delta_t,max:
+    F_t^e = -mu_s |F_n^e| (1 - (1 - s)^(3/2)) delta_t / |delta_t| and
+    F_t^d = -C_t (6 mu_s m* |F_n^e| sqrt(1 - s) / delta_t,max)^(1/2) v_t. Table 1 prints the
+    damping bracket without the division by delta_t,max, which gives kg^2 m/s^2 under the root;
+    with it the bracket is kg * N/m = kg^2/s^2 and the coefficient kg/s. It equals 4 m* k_t with
+    k_t = dF_t^e/d|delta_t| = 3/2 mu_s |F_n^e| sqrt(1 - s) / delta_t,max, so C_t too is a fraction
+    of critical damping. At s = 0, k_t = 4 E* sqrt(R* delta) (1 - nu) / (2 - nu), Mindlin's
+    8 G* sqrt(R* delta) for identical materials. When |delta_t| >= delta_t,max (Table 1's
+    "<" read as ">=") the contact slides: F_t = -mu_s |F_n^e| t_bar, t_bar = delta_t / |delta_t|,
+    and the spring is truncated to length delta_t,max. mu_s = 0 (or delta_t,max not > 0) gives
+    no tangential force, a zero spring and sliding False.
+
+    Rolling: M_r,i = -mu_r r_i |F_n| w_rel / |w_rel|, M_r,j = +mu_r r_j |F_n| w_rel / |w_rel|,
+    |F_n| the (clipped) total normal force; zero when w_rel = 0 or mu_r = 0.
+    """
+    zero3 = (0.0, 0.0, 0.0)
+    if not (delta > 0.0):
+        return zero3, zero3, zero3, zero3, False
+    nx, ny, nz = n
+    vx, vy, vz = v_rel
+
+    # Normal force on j along +n.
+    v_n = vx * nx + vy * ny + vz * nz
+    root_rd = math.sqrt(r_eff * delta)
+    fn_e = (4.0 / 3.0) * e_star * root_rd * delta
+    fn = fn_e - c_n * math.sqrt(8.0 * m_eff * e_star * root_rd) * v_n
+    if fn < 0.0 and not allow_tension:
+        fn = 0.0
+
+    # Tangential spring: rotate onto the current tangent plane, keep the length, then increment.
+    vtx = vx - v_n * nx
+    vty = vy - v_n * ny
+    vtz = vz - v_n * nz
+    sx, sy, sz = spring
+    old2 = sx * sx + sy * sy + sz * sz
+    s_n = sx * nx + sy * ny + sz * nz
+    px = sx - s_n * nx
+    py = sy - s_n * ny
+    pz = sz - s_n * nz
+    proj2 = px * px + py * py + pz * pz
+    if old2 > 0.0 and proj2 > _PROJ_MIN2 * old2:
+        scale = math.sqrt(old2 / proj2)
+        sx = px * scale + vtx * dt
+        sy = py * scale + vty * dt
+        sz = pz * scale + vtz * dt
+    else:
+        sx = vtx * dt
+        sy = vty * dt
+        sz = vtz * dt
+
+    ftx = 0.0
+    fty = 0.0
+    ftz = 0.0
+    sliding = False
+    den = 2.0 * (1.0 - nu)
+    tan_max = 0.0
+    if mu_s > 0.0 and den > 0.0:
+        tan_max = mu_s * (2.0 - nu) / den * delta
+    if tan_max > 0.0 and math.isfinite(tan_max):
+        length = math.sqrt(sx * sx + sy * sy + sz * sz)
+        if length >= tan_max:
+            sliding = True
+            inv = 1.0 / length
+            tx = sx * inv
+            ty = sy * inv
+            tz = sz * inv
+            f_max = mu_s * fn_e
+            ftx = -f_max * tx
+            fty = -f_max * ty
+            ftz = -f_max * tz
+            sx = tan_max * tx
+            sy = tan_max * ty
+            sz = tan_max * tz
+        else:
+            rest = 1.0 - length / tan_max
+            root_rest = math.sqrt(rest)
+            if length > 0.0:
+                fe = mu_s * fn_e * (1.0 - rest * root_rest) / length
+                ftx = -fe * sx
+                fty = -fe * sy
+                ftz = -fe * sz
+            if c_t > 0.0:
+                gt = c_t * math.sqrt(6.0 * mu_s * m_eff * fn_e * root_rest / tan_max)
+                ftx -= gt * vtx
+                fty -= gt * vty
+                ftz -= gt * vtz
+    else:
+        sx = 0.0
+        sy = 0.0
+        sz = 0.0
+
+    force = (fn * nx + ftx, fn * ny + fty, fn * nz + ftz)
+
+    mix = 0.0
+    miy = 0.0
+    miz = 0.0
+    mjx = 0.0
+    mjy = 0.0
+    mjz = 0.0
+    if mu_r > 0.0:
+        wx, wy, wz = w_rel
+        w_len = math.sqrt(wx * wx + wy * wy + wz * wz)
+        if w_len > 0.0:
+            c = mu_r * abs(fn) / w_len
+            mix = -c * r_i * wx
+            miy = -c * r_i * wy
+            miz = -c * r_i * wz
+            mjx = c * r_j * wx
+            mjy = c * r_j * wy
+            mjz = c * r_j * wz
+    return force, (mix, miy, miz), (mjx, mjy, mjz), (sx, sy, sz), sliding
+
+
+@jit
+def _cross(ax, ay, az, bx, by, bz):
+    return ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx
+
+
+@jit
+def _point_velocity(vel, omega, pos, p, px, py, pz):
+    """Velocity of body p's material point at (px, py, pz): v + omega x (x - pos)."""
+    cx, cy, cz = _cross(omega[p, 0], omega[p, 1], omega[p, 2], px - pos[p, 0], py - pos[p, 1],
+                        pz - pos[p, 2])
+    return vel[p, 0] + cx, vel[p, 1] + cy, vel[p, 2] + cz
+
+
+@jit
+def _params(pair_params, a, b):
+    """The named columns of pair_params[a, b] (law_params), tension as a bool."""
+    return (pair_params[a, b, P_ESTAR], pair_params[a, b, P_MU_S], pair_params[a, b, P_MU_R],
+            pair_params[a, b, P_C_N], pair_params[a, b, P_C_T], pair_params[a, b, P_NU],
+            pair_params[a, b, P_ALLOW_TENSION] > 0.5)
+
+
+@jit
+def _clear_row(k, hist, out0, out1, out2):
+    hist[k, H_SHEAR_X] = 0.0
+    hist[k, H_SHEAR_Y] = 0.0
+    hist[k, H_SHEAR_Z] = 0.0
+    for d in range(3):
+        out0[k, d] = 0.0
+        out1[k, d] = 0.0
+        out2[k, d] = 0.0
+
+
+@jit
+def law_hertz_mindlin(rows, pair_i, pair_j, touch, overlap, normal, point, pos, vel, omega, mass,
+                      r_eq, material_id, pair_params, hist, dt, force, torque_i, torque_j):
+    """Hertz-Mindlin forces for particle-particle contact rows (``hertz_mindlin`` per row).
+
+    Parameters
+    ----------
+    rows : (K,) int64, contact rows to evaluate.
+    pair_i, pair_j : (C,) int64, particle indices of each contact row.
+    touch : (C,) bool; overlap : (C,) float64 (m); normal : (C, 3) unit, from i to j;
+        point : (C, 3) world contact point (m). The geometry kernels' outputs (geom_pairs).
+    pos : (N, 3) mass centres (m); vel : (N, 3) (m/s); omega : (N, 3) world (rad/s);
+        mass : (N,) (kg); r_eq : (N,) volume-equivalent radii (m); material_id : (N,) int64.
+    pair_params : (M, M, N_PARAMS) float64, row [material_id[i], material_id[j]] (law_params).
+    hist : (C, H) float64, H >= 3; columns H_SHEAR_X..Z (tangential spring, world, m) are read
+        and written (reset to zero where not touching); the other columns are not touched.
+    dt : float, time step (s).
+    force : (C, 3) float64, written: force on j (N); i gets the negative.
+    torque_i, torque_j : (C, 3) float64, written: torques on i and j about their mass centres
+        (N m): (point - pos) x (their force) plus the rolling torque.
+    Rows of ``rows`` not touching (touch False or overlap <= 0) get zeros everywhere.
+
+    Returns
+    -------
+    int, number of sliding contacts among ``rows``.
+
+    R* = r_i r_j / (r_i + r_j) and m* = m_i m_j / (m_i + m_j) from r_eq and mass (paper: volume-
+    equivalent radii for non-spherical bodies).
+    """
+    n_sliding = 0
+    for m in range(rows.shape[0]):
+        k = rows[m]
+        if not (touch[k] and overlap[k] > 0.0):
+            _clear_row(k, hist, force, torque_i, torque_j)
+            continue
+        i = pair_i[k]
+        j = pair_j[k]
+        px = point[k, 0]
+        py = point[k, 1]
+        pz = point[k, 2]
+        vix, viy, viz = _point_velocity(vel, omega, pos, i, px, py, pz)
+        vjx, vjy, vjz = _point_velocity(vel, omega, pos, j, px, py, pz)
+        ri = r_eq[i]
+        rj = r_eq[j]
+        mi = mass[i]
+        mj = mass[j]
+        e_star, mu_s, mu_r, c_n, c_t, nu, tension = _params(pair_params, material_id[i],
+                                                            material_id[j])
+        f, mri, mrj, s, sliding = hertz_mindlin(
+            overlap[k], (normal[k, 0], normal[k, 1], normal[k, 2]),
+            (vjx - vix, vjy - viy, vjz - viz),
+            (omega[i, 0] - omega[j, 0], omega[i, 1] - omega[j, 1], omega[i, 2] - omega[j, 2]),
+            mi * mj / (mi + mj), ri * rj / (ri + rj), ri, rj, e_star, mu_s, mu_r, c_n, c_t, nu,
+            (hist[k, H_SHEAR_X], hist[k, H_SHEAR_Y], hist[k, H_SHEAR_Z]), dt, tension)
+        if sliding:
+            n_sliding += 1
+        hist[k, H_SHEAR_X] = s[0]
+        hist[k, H_SHEAR_Y] = s[1]
+        hist[k, H_SHEAR_Z] = s[2]
+        force[k, 0] = f[0]
+        force[k, 1] = f[1]
+        force[k, 2] = f[2]
+        cx, cy, cz = _cross(px - pos[i, 0], py - pos[i, 1], pz - pos[i, 2], -f[0], -f[1], -f[2])
+        torque_i[k, 0] = cx + mri[0]
+        torque_i[k, 1] = cy + mri[1]
+        torque_i[k, 2] = cz + mri[2]
+        cx, cy, cz = _cross(px - pos[j, 0], py - pos[j, 1], pz - pos[j, 2], f[0], f[1], f[2])
+        torque_j[k, 0] = cx + mrj[0]
+        torque_j[k, 1] = cy + mrj[1]
+        torque_j[k, 2] = cz + mrj[2]
+    return n_sliding
+
+
+@jit
+def law_hertz_mindlin_wall(rows, wall_p, wall_w, touch, overlap, normal, point, pos, vel, omega,
+                           mass, r_eq, material_id, wall_vel, wall_material, pair_params, hist,
+                           dt, force, torque):
+    """Hertz-Mindlin forces for particle-wall contact rows.
+
+    The wall is body i of ``hertz_mindlin`` with infinite mass and radius: m* = mass of the
+    particle, R* = its r_eq, and the wall translates rigidly (no wall rotation) with velocity
+    ``wall_vel[w]``. Its own rolling torque is not computed.
+
+    Parameters
+    ----------
+    rows : (K,) int64, wall-contact rows to evaluate.
+    wall_p : (Cw,) int64 particle index; wall_w : (Cw,) int64 wall id of each row.
+    touch : (Cw,) bool; overlap : (Cw,) float64 (m); normal : (Cw, 3) unit, from the wall into
+        the particle; point : (Cw, 3) world contact point (m).
+    pos, vel, omega, mass, r_eq, material_id : particle arrays as in ``law_hertz_mindlin``.
+    wall_vel : (W, 3) wall velocities (m/s); wall_material : (W,) int64.
+    pair_params : (M, M, N_PARAMS), row [wall_material[w], material_id[p]].
+    hist : (Cw, H) float64, H >= 3, wall-contact history; H_SHEAR_X..Z read and written (reset
+        where not touching), other columns untouched.
+    dt : float, time step (s).
+    force : (Cw, 3) written: force on the particle (N); the wall gets the negative.
+    torque : (Cw, 3) written: torque on the particle about its mass centre (N m),
+        (point - pos) x force plus rolling.
+
+    Returns
+    -------
+    int, number of sliding contacts among ``rows``.
+    """
+    n_sliding = 0
+    for m in range(rows.shape[0]):
+        k = rows[m]
+        if not (touch[k] and overlap[k] > 0.0):
+            _clear_row(k, hist, force, torque, torque)
+            continue
+        p = wall_p[k]
+        w = wall_w[k]
+        px = point[k, 0]
+        py = point[k, 1]
+        pz = point[k, 2]
+        vjx, vjy, vjz = _point_velocity(vel, omega, pos, p, px, py, pz)
+        e_star, mu_s, mu_r, c_n, c_t, nu, tension = _params(pair_params, wall_material[w],
+                                                            material_id[p])
+        # r_i = 0: the wall's rolling torque is discarded, and 0 avoids inf * 0.
+        f, mri, mrj, s, sliding = hertz_mindlin(
+            overlap[k], (normal[k, 0], normal[k, 1], normal[k, 2]),
+            (vjx - wall_vel[w, 0], vjy - wall_vel[w, 1], vjz - wall_vel[w, 2]),
+            (-omega[p, 0], -omega[p, 1], -omega[p, 2]), mass[p], r_eq[p], 0.0, r_eq[p], e_star,
+            mu_s, mu_r, c_n, c_t, nu,
+            (hist[k, H_SHEAR_X], hist[k, H_SHEAR_Y], hist[k, H_SHEAR_Z]), dt, tension)
+        if sliding:
+            n_sliding += 1
+        hist[k, H_SHEAR_X] = s[0]
+        hist[k, H_SHEAR_Y] = s[1]
+        hist[k, H_SHEAR_Z] = s[2]
+        force[k, 0] = f[0]
+        force[k, 1] = f[1]
+        force[k, 2] = f[2]
+        cx, cy, cz = _cross(px - pos[p, 0], py - pos[p, 1], pz - pos[p, 2], f[0], f[1], f[2])
+        torque[k, 0] = cx + mrj[0]
+        torque[k, 1] = cy + mrj[1]
+        torque[k, 2] = cz + mrj[2]
+    return n_sliding
+
+
+@jit
+def reduce_forces(pair_i, pair_j, rows, force, torque_i, torque_j, force_total, torque_total):
+    """Add per-contact results to particles, serially in the order of ``rows`` (deterministic).
+
+    For each row k: force_total[i] -= force[k], force_total[j] += force[k],
+    torque_total[i] += torque_i[k], torque_total[j] += torque_j[k] (i then j).
+
+    Parameters
+    ----------
+    pair_i, pair_j : (C,) int64. rows : (K,) int64.
+    force, torque_i, torque_j : (C, 3) float64, as written by ``law_hertz_mindlin``.
+    force_total, torque_total : (N, 3) float64, accumulated into (not cleared).
+
+    Returns
+    -------
+    int, number of rows added.
+    """
+    for m in range(rows.shape[0]):
+        k = rows[m]
+        i = pair_i[k]
+        j = pair_j[k]
+        for d in range(3):
+            force_total[i, d] -= force[k, d]
+            force_total[j, d] += force[k, d]
+            torque_total[i, d] += torque_i[k, d]
+            torque_total[j, d] += torque_j[k, d]
+    return rows.shape[0]
+
+
+@jit
+def reduce_wall_forces(wall_p, wall_w, rows, force, torque, force_total, torque_total,
+                       wall_force_total):
+    """Add wall-contact results serially in the order of ``rows`` (deterministic).
+
+    For each row k: force_total[p] += force[k], torque_total[p] += torque[k],
+    wall_force_total[w] -= force[k] (the load on the wall).
+
+    Parameters
+    ----------
+    wall_p, wall_w : (Cw,) int64. rows : (K,) int64.
+    force, torque : (Cw, 3) float64, as written by ``law_hertz_mindlin_wall``.
+    force_total, torque_total : (N, 3); wall_force_total : (W, 3); accumulated into.
+
+    Returns
+    -------
+    int, number of rows added.
+    """
+    for m in range(rows.shape[0]):
+        k = rows[m]
+        p = wall_p[k]
+        w = wall_w[k]
+        for d in range(3):
+            force_total[p, d] += force[k, d]
+            torque_total[p, d] += torque[k, d]
+            wall_force_total[w, d] -= force[k, d]
+    return rows.shape[0]
