@@ -285,6 +285,96 @@ def report(
     _not_implemented("report", "lands with issue 6")
 
 
+verify_app = typer.Typer(help="Validation cases of the paper, run with the simulator's engine.",
+                         no_args_is_help=True)
+app.add_typer(verify_app, name="verify")
+
+
+def _angles(text: str) -> list[float]:
+    try:
+        values = [float(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        _fail([f"--angles = {text!r}: give comma-separated angles in degrees, e.g. 0,30,60,90"])
+    bad = [v for v in values if not -90.0 <= v <= 90.0]
+    if not values or bad:
+        _fail([f"--angles = {text!r}: every angle must be in [-90, 90] degrees"])
+    return values
+
+
+@verify_app.command("impact")
+def verify_impact(
+    angles: str = typer.Option("0,10,20,30,40,50,60,70,80,90",
+                               help="Impact angles phi0 in degrees (paper Fig. 8c-d)."),
+    variant: str = typer.Option("restitution", help="'restitution' (e = 0.85, exact at the "
+                                "contact point) or 'paper' (raw C_n = 0.04, Table 1's m*), or "
+                                "'both'."),
+    dt: float = typer.Option(1e-6, help="Time step, s."),
+    output: Optional[Path] = typer.Option(None, help="Write the table as CSV."),
+    history: Optional[Path] = typer.Option(None, help="Write the time history of the first "
+                                           "angle (paper Fig. 8b) as CSV."),
+) -> None:
+    """Hemisphere-plane impact of paper §4.1 against the analytic Eqs. 27-28.
+
+    The table has phi0_deg, r0w_over_v, vplus_over_v and the analytic values beside them.
+    """
+    import pandas as pd
+
+    from polysq_cli.verify import impact
+
+    phis = _angles(angles)
+    variants = ["restitution", "paper"] if variant == "both" else [variant]
+    if any(v not in ("restitution", "paper") for v in variants):
+        _fail([f"--variant = {variant!r}: choose restitution, paper or both"])
+    if not 0.0 < dt <= 1e-4:
+        _fail([f"--dt = {dt}: must be in (0, 1e-4] s"])
+    frames = []
+    for v in variants:
+        for phi, w, wa, vv, va, tc in impact.table(phis, v, dt):
+            frames.append(dict(variant=v, phi0_deg=phi, r0w_over_v=w, r0w_over_v_analytic=wa,
+                               vplus_over_v=vv, vplus_over_v_analytic=va,
+                               contact_duration_s=tc))
+    df = pd.DataFrame(frames)
+    console = _console()
+    table = Table(title="Hemisphere-plane impact (paper Fig. 8c-d), v- = -1 m/s")
+    for col in ("variant", "phi0 [deg]", "r0 w+/v-", "analytic", "v+/v-", "analytic",
+                "contact [ms]"):
+        table.add_column(escape(col), justify="right")
+    for r in frames:
+        table.add_row(r["variant"], f"{r['phi0_deg']:g}", f"{r['r0w_over_v']:.5f}",
+                      f"{r['r0w_over_v_analytic']:.5f}", f"{r['vplus_over_v']:.5f}",
+                      f"{r['vplus_over_v_analytic']:.5f}",
+                      f"{r['contact_duration_s'] * 1e3:.4f}")
+    console.print(table)
+    worst = (df[["r0w_over_v", "vplus_over_v"]].values
+             - df[["r0w_over_v_analytic", "vplus_over_v_analytic"]].values)
+    console.print(f"largest deviation from Eqs. 27-28: {np.abs(worst).max():.4f}")
+    if output is not None:
+        _write_csv(df, output)
+    if history is not None:
+        res = impact.simulate(phis[0], variants[0], dt, record=True)
+        hist = pd.DataFrame(res.history, columns=["time_s", "r0w_over_v", "vz_over_v",
+                                                  "overlap_m"])
+        _write_csv(hist, history)
+
+
+def _write_csv(df, path: Path) -> None:
+    """Write atomically: a temporary file in the same folder, then os.replace."""
+    import os
+    import tempfile
+
+    path = Path(path)
+    if not path.parent.exists():
+        _fail([f"{path}: folder {path.parent} does not exist"])
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w", newline="") as fh:
+            df.to_csv(fh, index=False)
+        os.replace(tmp, path)
+    except OSError as exc:
+        Path(tmp).unlink(missing_ok=True)
+        _fail([f"{path}: cannot write: {exc.strerror}"])
+
+
 def _version_callback(value: bool) -> None:
     if value:
         typer.echo(f"polysq {__version__}")

@@ -20,8 +20,9 @@ import math
 
 from polysq_cli.kernels._jit import jit
 from polysq_cli.kernels.constants import H_SHEAR_X, H_SHEAR_Y, H_SHEAR_Z
-from polysq_cli.kernels.law_params import (P_ALLOW_TENSION, P_C_N, P_C_T, P_ESTAR, P_MU_R,
-                                           P_MU_S, P_NU)
+from polysq_cli.kernels.law_params import (P_ALLOW_TENSION, P_C_N, P_C_T, P_CONTACT_MASS,
+                                           P_ESTAR, P_MU_R, P_MU_S, P_NU)
+from polysq_cli.kernels.quat import quat_to_rot, rot_apply_t
 
 # A spring whose projection onto the new tangent plane keeps less than 1e-10 of its length was
 # (numerically) parallel to the new normal: it has no tangential direction left and is dropped.
@@ -29,8 +30,8 @@ _PROJ_MIN2 = 1e-20
 
 
 @jit
-def hertz_mindlin(delta, n, v_rel, w_rel, m_eff, r_eff, r_i, r_j, e_star, mu_s, mu_r, c_n, c_t,
-                  nu, spring, dt, allow_tension):
+def hertz_mindlin(delta, n, v_rel, w_rel, m_eff, m_damp, r_eff, r_i, r_j, e_star, mu_s, mu_r,
+                  c_n, c_t, nu, spring, dt, allow_tension):
     """One contact of the Hertz-Mindlin law (paper Table 1, PHYSICS.md §7).
 
     Parameters
@@ -40,6 +41,8 @@ def hertz_mindlin(delta, n, v_rel, w_rel, m_eff, r_eff, r_i, r_j, e_star, mu_s, 
     v_rel : 3-tuple, velocity of j relative to i at the contact point (m/s, world).
     w_rel : 3-tuple, omega_i - omega_j (rad/s, world), for the rolling torque.
     m_eff, r_eff : m* (kg) and R* (m).
+    m_damp : the mass in the normal damping (kg): m* as in Table 1, or the effective mass of the
+        contact point along n when the pair asks for it (``P_CONTACT_MASS``, see the kernels).
     r_i, r_j : rolling radii of i and j (m; the volume-equivalent radii).
     e_star, mu_s, mu_r, c_n, c_t, nu : E* (Pa), sliding and rolling friction, normal and
         tangential damping coefficients, Poisson ratio (< 1) of the pair.
@@ -92,7 +95,7 @@ def hertz_mindlin(delta, n, v_rel, w_rel, m_eff, r_eff, r_i, r_j, e_star, mu_s, 
     v_n = vx * nx + vy * ny + vz * nz
     root_rd = math.sqrt(r_eff * delta)
     fn_e = (4.0 / 3.0) * e_star * root_rd * delta
-    fn = fn_e - c_n * math.sqrt(8.0 * m_eff * e_star * root_rd) * v_n
+    fn = fn_e - c_n * math.sqrt(8.0 * m_damp * e_star * root_rd) * v_n
     if fn < 0.0 and not allow_tension:
         fn = 0.0
 
@@ -194,11 +197,26 @@ def _point_velocity(vel, omega, pos, p, px, py, pz):
 
 
 @jit
+def _inv_rot_mass(quat, inertia, k, ax, ay, az):
+    """a . I_k^-1 a for a world vector a, with I_k^-1 = A_P diag(1 / I) A_P^T."""
+    R = quat_to_rot(quat[k, 0], quat[k, 1], quat[k, 2], quat[k, 3])
+    bx, by, bz = rot_apply_t(R, ax, ay, az)
+    return bx * bx / inertia[k, 0] + by * by / inertia[k, 1] + bz * bz / inertia[k, 2]
+
+
+@jit
+def contact_point_mass(pos, quat, inertia, mass, k, px, py, pz, nx, ny, nz):
+    """1 / m_eff contribution of body k at the contact point along n: 1/m + (r x n) I^-1 (r x n)."""
+    cx, cy, cz = _cross(px - pos[k, 0], py - pos[k, 1], pz - pos[k, 2], nx, ny, nz)
+    return 1.0 / mass[k] + _inv_rot_mass(quat, inertia, k, cx, cy, cz)
+
+
+@jit
 def _params(pair_params, a, b):
     """The named columns of pair_params[a, b] (law_params), tension as a bool."""
     return (pair_params[a, b, P_ESTAR], pair_params[a, b, P_MU_S], pair_params[a, b, P_MU_R],
             pair_params[a, b, P_C_N], pair_params[a, b, P_C_T], pair_params[a, b, P_NU],
-            pair_params[a, b, P_ALLOW_TENSION] > 0.5)
+            pair_params[a, b, P_ALLOW_TENSION] > 0.5, pair_params[a, b, P_CONTACT_MASS] > 0.5)
 
 
 @jit
@@ -213,8 +231,9 @@ def _clear_row(k, hist, out0, out1, out2):
 
 
 @jit
-def law_hertz_mindlin(rows, pair_i, pair_j, touch, overlap, normal, point, pos, vel, omega, mass,
-                      r_eq, material_id, pair_params, hist, dt, force, torque_i, torque_j):
+def law_hertz_mindlin(rows, pair_i, pair_j, touch, overlap, normal, point, pos, vel, omega, quat,
+                      mass, inertia, r_eq, material_id, pair_params, hist, dt, force, torque_i,
+                      torque_j):
     """Hertz-Mindlin forces for particle-particle contact rows (``hertz_mindlin`` per row).
 
     Parameters
@@ -224,7 +243,8 @@ def law_hertz_mindlin(rows, pair_i, pair_j, touch, overlap, normal, point, pos, 
     touch : (C,) bool; overlap : (C,) float64 (m); normal : (C, 3) unit, from i to j;
         point : (C, 3) world contact point (m). The geometry kernels' outputs (geom_pairs).
     pos : (N, 3) mass centres (m); vel : (N, 3) (m/s); omega : (N, 3) world (rad/s);
-        mass : (N,) (kg); r_eq : (N,) volume-equivalent radii (m); material_id : (N,) int64.
+        quat : (N, 4) principal -> world; mass : (N,) (kg); inertia : (N, 3) principal moments
+        (kg m^2); r_eq : (N,) volume-equivalent radii (m); material_id : (N,) int64.
     pair_params : (M, M, N_PARAMS) float64, row [material_id[i], material_id[j]] (law_params).
     hist : (C, H) float64, H >= 3; columns H_SHEAR_X..Z (tangential spring, world, m) are read
         and written (reset to zero where not touching); the other columns are not touched.
@@ -239,7 +259,11 @@ def law_hertz_mindlin(rows, pair_i, pair_j, touch, overlap, normal, point, pos, 
     int, number of sliding contacts among ``rows``.
 
     R* = r_i r_j / (r_i + r_j) and m* = m_i m_j / (m_i + m_j) from r_eq and mass (paper: volume-
-    equivalent radii for non-spherical bodies).
+    equivalent radii for non-spherical bodies). Where the pair sets ``P_CONTACT_MASS`` the normal
+    damping uses the effective mass of the contact point along n instead,
+    1 / m_c = sum over both bodies of 1/m + (r x n) . I^-1 (r x n), r from the mass centre to the
+    contact point: then the normal restitution of the contact point is the input e for any
+    shape and lever arm (for spheres, r x n = 0 and m_c = m*).
     """
     n_sliding = 0
     for m in range(rows.shape[0]):
@@ -258,13 +282,22 @@ def law_hertz_mindlin(rows, pair_i, pair_j, touch, overlap, normal, point, pos, 
         rj = r_eq[j]
         mi = mass[i]
         mj = mass[j]
-        e_star, mu_s, mu_r, c_n, c_t, nu, tension = _params(pair_params, material_id[i],
-                                                            material_id[j])
+        e_star, mu_s, mu_r, c_n, c_t, nu, tension, cmass = _params(pair_params, material_id[i],
+                                                                   material_id[j])
+        m_red = mi * mj / (mi + mj)
+        nx = normal[k, 0]
+        ny = normal[k, 1]
+        nz = normal[k, 2]
+        m_damp = m_red
+        if cmass:
+            m_damp = 1.0 / (contact_point_mass(pos, quat, inertia, mass, i, px, py, pz, nx, ny, nz)
+                            + contact_point_mass(pos, quat, inertia, mass, j, px, py, pz, nx, ny,
+                                                 nz))
         f, mri, mrj, s, sliding = hertz_mindlin(
-            overlap[k], (normal[k, 0], normal[k, 1], normal[k, 2]),
+            overlap[k], (nx, ny, nz),
             (vjx - vix, vjy - viy, vjz - viz),
             (omega[i, 0] - omega[j, 0], omega[i, 1] - omega[j, 1], omega[i, 2] - omega[j, 2]),
-            mi * mj / (mi + mj), ri * rj / (ri + rj), ri, rj, e_star, mu_s, mu_r, c_n, c_t, nu,
+            m_red, m_damp, ri * rj / (ri + rj), ri, rj, e_star, mu_s, mu_r, c_n, c_t, nu,
             (hist[k, H_SHEAR_X], hist[k, H_SHEAR_Y], hist[k, H_SHEAR_Z]), dt, tension)
         if sliding:
             n_sliding += 1
@@ -287,8 +320,8 @@ def law_hertz_mindlin(rows, pair_i, pair_j, touch, overlap, normal, point, pos, 
 
 @jit
 def law_hertz_mindlin_wall(rows, wall_p, wall_w, touch, overlap, normal, point, pos, vel, omega,
-                           mass, r_eq, material_id, wall_vel, wall_material, pair_params, hist,
-                           dt, force, torque):
+                           quat, mass, inertia, r_eq, material_id, wall_vel, wall_material,
+                           pair_params, hist, dt, force, torque):
     """Hertz-Mindlin forces for particle-wall contact rows.
 
     The wall is body i of ``hertz_mindlin`` with infinite mass and radius: m* = mass of the
@@ -327,13 +360,20 @@ def law_hertz_mindlin_wall(rows, wall_p, wall_w, touch, overlap, normal, point, 
         py = point[k, 1]
         pz = point[k, 2]
         vjx, vjy, vjz = _point_velocity(vel, omega, pos, p, px, py, pz)
-        e_star, mu_s, mu_r, c_n, c_t, nu, tension = _params(pair_params, wall_material[w],
-                                                            material_id[p])
+        e_star, mu_s, mu_r, c_n, c_t, nu, tension, cmass = _params(pair_params, wall_material[w],
+                                                                   material_id[p])
+        nx = normal[k, 0]
+        ny = normal[k, 1]
+        nz = normal[k, 2]
+        m_damp = mass[p]
+        if cmass:
+            m_damp = 1.0 / contact_point_mass(pos, quat, inertia, mass, p, px, py, pz, nx, ny, nz)
         # r_i = 0: the wall's rolling torque is discarded, and 0 avoids inf * 0.
         f, mri, mrj, s, sliding = hertz_mindlin(
-            overlap[k], (normal[k, 0], normal[k, 1], normal[k, 2]),
+            overlap[k], (nx, ny, nz),
             (vjx - wall_vel[w, 0], vjy - wall_vel[w, 1], vjz - wall_vel[w, 2]),
-            (-omega[p, 0], -omega[p, 1], -omega[p, 2]), mass[p], r_eq[p], 0.0, r_eq[p], e_star,
+            (-omega[p, 0], -omega[p, 1], -omega[p, 2]), mass[p], m_damp, r_eq[p], 0.0, r_eq[p],
+            e_star,
             mu_s, mu_r, c_n, c_t, nu,
             (hist[k, H_SHEAR_X], hist[k, H_SHEAR_Y], hist[k, H_SHEAR_Z]), dt, tension)
         if sliding:

@@ -12,6 +12,10 @@ symmetric in its first two indices. Columns:
 ``P_C_N``                 normal damping coefficient C_n (-), see ``damping_from_restitution``
 ``P_C_T``                 tangential damping coefficient C_t (-)
 ``P_NU``                  Poisson ratio nu of the pair (-), used by delta_t,max
+``P_CONTACT_MASS``        0.0 (default): the normal damping uses m* (Table 1); 1.0: it uses the
+                          effective mass of the contact point along the normal, including the
+                          rotational inertia, so that the normal restitution of the contact
+                          point equals the input e for any shape (used when e is given)
 ``P_ALLOW_TENSION``       0.0 (default): the total normal force is clipped at zero, so damping
                           never pulls the bodies together (no cohesion); 1.0: the raw force is
                           kept, the 1-D model then reproduces e(C_n) exactly
@@ -34,7 +38,8 @@ P_C_N = 3
 P_C_T = 4
 P_NU = 5
 P_ALLOW_TENSION = 6
-N_PARAMS = 7
+P_CONTACT_MASS = 7
+N_PARAMS = 8
 
 # Above this C_n the unclipped 1-D contact is overdamped (gamma^2 = 6 C_n^2 >= 5) and never
 # rebounds: e = 0.
@@ -142,7 +147,7 @@ def damping_from_restitution(e, clipped=False):
     return 0.5 * (lo + hi)
 
 
-def pair_param_row(e_star, mu_s, mu_r, c_n, c_t, nu, allow_tension=False):
+def pair_param_row(e_star, mu_s, mu_r, c_n, c_t, nu, allow_tension=False, contact_mass=False):
     """One validated (N_PARAMS,) float64 row of ``pair_params``; see the module docstring."""
     row = np.zeros(N_PARAMS)
     checks = ((e_star, "e_star", e_star > 0.0), (mu_s, "mu_s", mu_s >= 0.0),
@@ -158,4 +163,5 @@ def pair_param_row(e_star, mu_s, mu_r, c_n, c_t, nu, allow_tension=False):
     row[P_C_T] = c_t
     row[P_NU] = nu
     row[P_ALLOW_TENSION] = 1.0 if allow_tension else 0.0
+    row[P_CONTACT_MASS] = 1.0 if contact_mass else 0.0
     return row

@@ -15,7 +15,8 @@ from polysq_cli.kernels.constants import H_SHEAR_X, H_SHEAR_Z, N_HIST
 from polysq_cli.kernels.law_hertz_mindlin import (hertz_mindlin, law_hertz_mindlin,
                                                   law_hertz_mindlin_wall, reduce_forces,
                                                   reduce_wall_forces)
-from polysq_cli.kernels.law_params import (N_PARAMS, P_ALLOW_TENSION, P_C_N, P_C_T, P_ESTAR,
+from polysq_cli.kernels.law_params import (N_PARAMS, P_ALLOW_TENSION, P_C_N, P_C_T,
+                                           P_CONTACT_MASS, P_ESTAR,
                                            P_MU_R, P_MU_S, P_NU, damping_from_restitution,
                                            effective_modulus, pair_param_row,
                                            restitution_from_damping)
@@ -32,7 +33,8 @@ def law(delta, n=(0.0, 0.0, 1.0), v=(0.0, 0.0, 0.0), w=(0.0, 0.0, 0.0), m=1e-3, 
         ri=2e-3, rj=2e-3, e_star=E_STAR, mu_s=0.5, mu_r=0.0, c_n=0.0, c_t=0.0, nu=NU,
         spring=(0.0, 0.0, 0.0), dt=1e-6, tension=False):
     """hertz_mindlin with floats only (one numba specialisation) and arrays out."""
-    f, mi, mj, s, sliding = hertz_mindlin(float(delta), f3(n), f3(v), f3(w), float(m), float(r),
+    f, mi, mj, s, sliding = hertz_mindlin(float(delta), f3(n), f3(v), f3(w), float(m), float(m),
+                                          float(r),
                                           float(ri), float(rj), float(e_star), float(mu_s),
                                           float(mu_r), float(c_n), float(c_t), float(nu),
                                           f3(spring), float(dt), bool(tension))
@@ -307,13 +309,22 @@ def two_body_scene(rng, n_bodies=6, n_rows=12):
                 mass=mass, r_eq=r_eq, material_id=material_id, pair_params=params, hist=hist)
 
 
+def unit_quats(mass):
+    """Identity orientations and unit inertia (unused unless P_CONTACT_MASS is set)."""
+    n = mass.shape[0]
+    quat = np.zeros((n, 4))
+    quat[:, 0] = 1.0
+    return quat, np.ones((n, 3))
+
+
 def run_pp(sc, rows, dt=1e-6):
     n = sc["pair_i"].shape[0]
     force, ti, tj = np.full((n, 3), np.nan), np.full((n, 3), np.nan), np.full((n, 3), np.nan)
+    quat, inertia = unit_quats(sc["mass"])
     count = law_hertz_mindlin(rows, sc["pair_i"], sc["pair_j"], sc["touch"], sc["overlap"],
-                              sc["normal"], sc["point"], sc["pos"], sc["vel"], sc["omega"],
-                              sc["mass"], sc["r_eq"], sc["material_id"], sc["pair_params"],
-                              sc["hist"], dt, force, ti, tj)
+                              sc["normal"], sc["point"], sc["pos"], sc["vel"], sc["omega"], quat,
+                              sc["mass"], inertia, sc["r_eq"], sc["material_id"],
+                              sc["pair_params"], sc["hist"], dt, force, ti, tj)
     return count, force, ti, tj
 
 
@@ -454,13 +465,16 @@ def test_wall_kernel_equals_a_huge_particle():
     rows = rng.permutation(n_c).astype(np.int64)
     for step in range(4):
         fw, tw = np.full((n_c, 3), np.nan), np.full((n_c, 3), np.nan)
+        qw, iw = unit_quats(sc["mass"])
         cw = law_hertz_mindlin_wall(rows, wp, ww, touch, overlap, normal, point, sc["pos"],
-                                    sc["vel"], sc["omega"], sc["mass"], sc["r_eq"],
+                                    sc["vel"], sc["omega"], qw, sc["mass"], iw, sc["r_eq"],
                                     sc["material_id"], wall_vel, wall_material,
                                     sc["pair_params"], hist_w, 1e-6, fw, tw)
         fp, ti, tj = (np.full((n_c, 3), np.nan) for _ in range(3))
+        qp, ip = unit_quats(mass)
         cp = law_hertz_mindlin(rows, pair_i, wp, touch, overlap, normal, point, pos, vel, omega,
-                               mass, r_eq, mat, sc["pair_params"], hist_p, 1e-6, fp, ti, tj)
+                               qp, mass, ip, r_eq, mat, sc["pair_params"], hist_p, 1e-6, fp, ti,
+                               tj)
         assert cw == cp and (step > 0 or 0 < cw < touch.sum())
         assert np.allclose(fw, fp, rtol=0, atol=1e-9 * np.abs(fp).max())
         assert np.allclose(tw, tj, rtol=0, atol=1e-9 * np.abs(tj).max())
@@ -510,10 +524,12 @@ def test_reduce_matches_add_at_exactly_and_is_repeatable():
 
 
 def test_pair_param_row_layout_and_validation():
-    row = pair_param_row(1e8, 0.3, 0.01, 0.05, 0.1, 0.25, allow_tension=True)
+    row = pair_param_row(1e8, 0.3, 0.01, 0.05, 0.1, 0.25, allow_tension=True, contact_mass=True)
     assert row.shape == (N_PARAMS,)
     assert (row[P_ESTAR], row[P_MU_S], row[P_MU_R], row[P_C_N], row[P_C_T], row[P_NU],
-            row[P_ALLOW_TENSION]) == (1e8, 0.3, 0.01, 0.05, 0.1, 0.25, 1.0)
-    assert len({P_ESTAR, P_MU_S, P_MU_R, P_C_N, P_C_T, P_NU, P_ALLOW_TENSION}) == N_PARAMS
+            row[P_ALLOW_TENSION], row[P_CONTACT_MASS]) == (1e8, 0.3, 0.01, 0.05, 0.1, 0.25, 1.0,
+                                                           1.0)
+    assert len({P_ESTAR, P_MU_S, P_MU_R, P_C_N, P_C_T, P_NU, P_ALLOW_TENSION,
+                P_CONTACT_MASS}) == N_PARAMS
     with pytest.raises(ValueError):
         pair_param_row(1e8, -0.1, 0.0, 0.0, 0.0, 0.3)

@@ -1,0 +1,156 @@
+"""One force evaluation: poses, broad phase, contact geometry per pair class, contact law,
+walls, reduction (DESIGN.md §3 operation list). Gravity is applied by the integrator.
+
+Python dispatches once per pair class per step; kernels of classes absent from the scene are
+never called (DESIGN.md rule 3).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from polysq_cli.engine.dispatch import PAIR_GEOMETRY, pair_class
+from polysq_cli.engine.scene import Scene
+from polysq_cli.kernels.broadphase import build_pairs, needs_rebuild
+from polysq_cli.kernels.constants import N_HIST, ST_CONVERGED, ST_SEPARATED
+from polysq_cli.kernels.geom_wall import geom_planes
+from polysq_cli.kernels.history import carry_history
+from polysq_cli.kernels.integrate import angular_velocity
+from polysq_cli.kernels.law_hertz_mindlin import (law_hertz_mindlin, law_hertz_mindlin_wall,
+                                                  reduce_forces, reduce_wall_forces)
+from polysq_cli.kernels.pose import geometric_pose
+from polysq_cli.state.particles import ACTIVE
+
+
+@dataclass
+class StepStats:
+    """Counters of one force evaluation (summed into series.csv by the stages)."""
+
+    contacts: int = 0
+    wall_contacts: int = 0
+    newton_failures: int = 0
+    newton_iterations: int = 0
+    sliding: int = 0
+    rebuilt: bool = False
+    max_overlap_ratio: float = 0.0  # largest overlap / r_eq of the lighter body
+
+
+def _rebuild(scene: Scene, origin: np.ndarray, active: np.ndarray) -> None:
+    c = scene.contacts
+    p = scene.particles
+    radius = scene.shapes.r_bound[p.shape_id]
+    new_i, new_j = build_pairs(origin, radius, active, scene.skin)
+    new_hist = np.zeros((new_i.size, N_HIST))
+    carry_history(c.pair_i, c.pair_j, c.hist, new_i, new_j, new_hist)
+    c.pair_i, c.pair_j, c.hist = new_i, new_j, new_hist
+    c.pair_class = pair_class(scene.shapes.shape_class, p.shape_id, new_i, new_j)
+    c.origin_at_build = origin.copy()
+    c.active_at_build = active.copy()
+    c.rebuilds += 1
+
+
+def compute_forces(scene: Scene) -> StepStats:
+    """Fill particles.force / torque (and omega) for the current state."""
+    p = scene.particles
+    stats = StepStats()
+    n = p.n
+    active = p.status == ACTIVE
+    p.force[:] = 0.0
+    p.torque[:] = 0.0
+    angular_velocity(p.quat, p.angmom, p.inertia, p.omega)
+    if scene.origin is None or scene.origin.shape[0] != n:
+        scene.origin = np.zeros((n, 3))
+        scene.rot = np.zeros((n, 9))
+    geometric_pose(p.pos, p.quat, p.shape_id, scene.shapes.centroid, scene.shapes.q_principal,
+                   scene.origin, scene.rot)
+    c = scene.contacts
+    if c.origin_at_build is None or c.origin_at_build.shape[0] != n or needs_rebuild(
+            scene.origin, c.origin_at_build, active, c.active_at_build, scene.skin):
+        _rebuild(scene, scene.origin, active)
+        stats.rebuilt = True
+    _particle_pairs(scene, active, stats)
+    if scene.planes.point.shape[0]:
+        _plane_contacts(scene, active, stats)
+    return stats
+
+
+def _particle_pairs(scene: Scene, active: np.ndarray, stats: StepStats) -> None:
+    p = scene.particles
+    c = scene.contacts
+    m = c.pair_i.size
+    if m == 0:
+        return
+    live = active[c.pair_i] & active[c.pair_j]
+    touch = np.zeros(m, bool)
+    overlap = np.zeros(m)
+    normal = np.zeros((m, 3))
+    point = np.zeros((m, 3))
+    status = np.full(m, ST_SEPARATED, np.int64)
+    iters = np.zeros(m, np.int64)
+    sh = scene.shapes
+    for klass, kernel in PAIR_GEOMETRY.items():
+        rows = np.flatnonzero(live & (c.pair_class == klass))
+        if rows.size == 0:
+            continue
+        stats.newton_failures += kernel(
+            rows, c.pair_i, c.pair_j, scene.origin, scene.rot, p.shape_id, sh.semi_axes,
+            sh.blockiness, sh.r_bound, c.hist, scene.newton_tol, scene.newton_max_iter, touch,
+            overlap, normal, point, status, iters)
+    stats.newton_iterations += int(iters.sum())
+    # Non-converged rows carry no force (counted above); stale rows of inactive particles are
+    # not evaluated at all.
+    touch &= (status == ST_CONVERGED) & live
+    rows = np.flatnonzero(live)
+    force = np.zeros((m, 3))
+    torque_i = np.zeros((m, 3))
+    torque_j = np.zeros((m, 3))
+    stats.sliding += law_hertz_mindlin(rows, c.pair_i, c.pair_j, touch, overlap, normal, point,
+                                       p.pos, p.vel, p.omega, p.quat, p.mass, p.inertia, p.r_eq,
+                                       p.material_id,
+                                       scene.pair_params, c.hist, scene.dt, force, torque_i,
+                                       torque_j)
+    contact_rows = np.flatnonzero(touch)
+    reduce_forces(c.pair_i, c.pair_j, contact_rows, force, torque_i, torque_j, p.force, p.torque)
+    stats.contacts += contact_rows.size
+    if contact_rows.size:
+        r_small = np.minimum(p.r_eq[c.pair_i[contact_rows]], p.r_eq[c.pair_j[contact_rows]])
+        stats.max_overlap_ratio = max(stats.max_overlap_ratio,
+                                      float((overlap[contact_rows] / r_small).max()))
+
+
+def _plane_contacts(scene: Scene, active: np.ndarray, stats: StepStats) -> None:
+    p = scene.particles
+    pl = scene.planes
+    sh = scene.shapes
+    n, P = p.n, pl.point.shape[0]
+    overlap = np.zeros((n, P))
+    point = np.zeros((n, P, 3))
+    geom_planes(scene.origin, scene.rot, p.shape_id, sh.shape_class, sh.semi_axes, sh.blockiness,
+                sh.r_bound, active, pl.point, pl.normal, pl.active, overlap, point)
+    wp, ww = np.nonzero(overlap > 0.0)  # row-major: sorted by (particle, plane)
+    wp = wp.astype(np.int64)
+    ww = ww.astype(np.int64)
+    c = scene.contacts
+    hist = np.zeros((wp.size, N_HIST))
+    carry_history(c.wall_p, c.wall_w, c.wall_hist, wp, ww, hist)
+    c.wall_p, c.wall_w, c.wall_hist = wp, ww, hist
+    if wp.size == 0:
+        return
+    k = wp.size
+    rows = np.arange(k, dtype=np.int64)
+    touch = np.ones(k, bool)
+    ov = overlap[wp, ww]
+    nrm = pl.normal[ww]
+    pts = point[wp, ww]
+    force = np.zeros((k, 3))
+    torque = np.zeros((k, 3))
+    stats.sliding += law_hertz_mindlin_wall(rows, wp, ww, touch, ov, nrm, pts, p.pos, p.vel,
+                                            p.omega, p.quat, p.mass, p.inertia, p.r_eq,
+                                            p.material_id, pl.velocity, pl.material,
+                                            scene.pair_params, hist, scene.dt, force, torque)
+    wall_total = np.zeros((P, 3))
+    reduce_wall_forces(wp, ww, rows, force, torque, p.force, p.torque, wall_total)
+    stats.wall_contacts += k
+    stats.max_overlap_ratio = max(stats.max_overlap_ratio, float((ov / p.r_eq[wp]).max()))

@@ -1,0 +1,1 @@
+"""Validation cases of the paper, run with the simulator's own engine (``polysq verify``)."""
