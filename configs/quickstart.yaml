@@ -23,7 +23,7 @@ geometry:
   hopper: {base_angle_deg: 60.0, orifice_length: 0.025, orifice_width: 0.025}
   gate: {enabled: true}
 time_step:
-  rayleigh_fraction: 0.2
+  rayleigh_fraction: 0.15
 stages:
   - kind: packing
     insertion: {region_bottom: 0.3, batch_size: 200, interval: 0.03}

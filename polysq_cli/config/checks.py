@@ -124,10 +124,20 @@ def check_case(case: Case) -> tuple[list[Problem], list[Problem]]:
                                       "use a smaller fraction"))
 
     ts = case.time_step
-    if ts.dt is not None and shapes and not errors:
+    if shapes and not errors:
+        dt = derive.resolved_time_step(case)
+        where = ("time_step", "dt") if ts.dt is not None else ("time_step", "rayleigh_fraction")
+        value = ts.dt if ts.dt is not None else ts.rayleigh_fraction
         dt_r = derive.case_rayleigh_time_step(case)
-        if ts.dt > dt_r:
-            warnings.append(Problem(("time_step", "dt"), ts.dt,
+        if ts.dt is not None and ts.dt > dt_r:
+            warnings.append(Problem(where, value,
                                     f"is {ts.dt / dt_r:.2g} x the Rayleigh step {dt_r:.3g} s; "
                                     f"expect instability (try <= {0.2 * dt_r:.2g} s)"))
+        t_c = derive.case_contact_duration(case)
+        if t_c / dt < 20.0:
+            warnings.append(Problem(where, value,
+                                    f"resolves the shortest Hertz contact ({t_c:.3g} s at the "
+                                    f"fall speed from the container height) with only "
+                                    f"{t_c / dt:.0f} steps; use at least 20 (dt <= "
+                                    f"{t_c / 20:.2g} s)"))
     return errors, warnings

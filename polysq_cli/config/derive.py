@@ -74,3 +74,21 @@ def case_rayleigh_time_step(case: Case) -> float:
 def resolved_time_step(case: Case) -> float:
     ts = case.time_step
     return ts.dt if ts.dt is not None else ts.rayleigh_fraction * case_rayleigh_time_step(case)
+
+
+def contact_duration(m_eff: float, r_eff: float, e_star: float, speed: float) -> float:
+    """Hertz contact duration t_c = 2.8683 (m*^2 / (R* E*^2 v))^(1/5) (PHYSICS.md §6)."""
+    return 2.8683 * (m_eff**2 / (r_eff * e_star**2 * speed)) ** 0.2
+
+
+def case_contact_duration(case: Case) -> float:
+    """Shortest particle-particle Hertz contact over the species, at the speed of a fall from
+    the container height (the fastest impacts of packing)."""
+    speed = max(math.sqrt(2.0 * 9.81 * case.geometry.container.height), 0.1)
+    shortest = math.inf
+    for sp in case.species:
+        mat = case.materials[species_material_name(case, sp)]
+        e_star = mat.youngs_modulus / (2.0 * (1.0 - mat.poisson_ratio**2))
+        mass = mat.density * math.pi * sp.d_eq**3 / 6.0
+        shortest = min(shortest, contact_duration(0.5 * mass, 0.25 * sp.d_eq, e_star, speed))
+    return shortest
