@@ -132,6 +132,7 @@ class Scene:
     step: int = 0
     origin: np.ndarray | None = None
     rot: np.ndarray | None = None
+    wall_material: int = 0
 
     @classmethod
     def build(cls, shapes: list[Shape], materials: list[MaterialSpec], n: int, dt: float,
@@ -172,3 +173,51 @@ class Scene:
         p.vel[k] = vel
         AP = np.array(quat_to_rot(*p.quat[k])).reshape(3, 3)
         p.angmom[k] = AP @ (p.inertia[k] * (AP.T @ np.asarray(omega, float)))
+
+
+def material_spec(m) -> MaterialSpec:
+    """MaterialSpec from a case-file ``config.schema.Material``."""
+    return MaterialSpec(density=m.density, youngs_modulus=m.youngs_modulus,
+                        poisson_ratio=m.poisson_ratio, sliding_friction=m.sliding_friction,
+                        rolling_friction=m.rolling_friction,
+                        tangential_damping=m.tangential_damping, restitution=m.restitution,
+                        normal_damping=m.normal_damping)
+
+
+def pair_table(case) -> tuple[list[str], np.ndarray]:
+    """Material names and the (M, M, N_PARAMS) contact table of a case, with the
+    ``material_pairs`` overrides applied symmetrically."""
+    names = list(case.materials)
+    specs = [material_spec(case.materials[n]) for n in names]
+    m = len(names)
+    table = np.zeros((m, m, N_PARAMS))
+    for a in range(m):
+        for b in range(m):
+            table[a, b] = pair_row(specs[a], specs[b])
+    for pair in case.material_pairs:
+        a, b = (names.index(x) for x in pair.materials)
+        override = {k: v for k, v in pair.model_dump().items()
+                    if k != "materials" and v is not None}
+        table[a, b] = table[b, a] = pair_row(specs[a], specs[b], **override)
+    return names, table
+
+
+def scene_from_case(case) -> Scene:
+    """The scene of a validated case: one shape per species, every particle WAITING (the
+    packing stage inserts them), the case's time step, gravity and contact table."""
+    from polysq_cli.config import derive
+    from polysq_cli.state.particles import WAITING
+
+    names, table = pair_table(case)
+    shapes = [derive.species_shape(sp) for sp in case.species]
+    shape_of = np.concatenate([np.full(sp.count, s, np.int64)
+                               for s, sp in enumerate(case.species)])
+    material_of = np.concatenate([np.full(sp.count, names.index(
+        derive.species_material_name(case, sp)), np.int64) for sp in case.species])
+    specs = [material_spec(case.materials[n]) for n in names]
+    scene = Scene.build(shapes, specs, int(shape_of.size), dt=derive.resolved_time_step(case),
+                        gravity=case.gravity, shape_of=shape_of, material_of=material_of)
+    scene.pair_params = table
+    scene.particles.status[:] = WAITING
+    scene.wall_material = names.index(derive.wall_material_name(case))
+    return scene
