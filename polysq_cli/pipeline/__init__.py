@@ -1,0 +1,1 @@
+"""Stages of a run (packing, discharge), checkpoints and the runner (plain Python)."""
