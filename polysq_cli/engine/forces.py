@@ -15,6 +15,7 @@ from polysq_cli.engine.dispatch import PAIR_GEOMETRY, pair_class
 from polysq_cli.engine.scene import Scene
 from polysq_cli.kernels.broadphase import build_pairs, needs_rebuild
 from polysq_cli.kernels.constants import N_HIST, ST_CONVERGED, ST_SEPARATED
+from polysq_cli.kernels.geom_mesh import mesh_contacts
 from polysq_cli.kernels.geom_wall import geom_planes
 from polysq_cli.kernels.history import carry_history
 from polysq_cli.kernels.integrate import angular_velocity
@@ -73,6 +74,8 @@ def compute_forces(scene: Scene) -> StepStats:
     _particle_pairs(scene, active, stats)
     if scene.planes.point.shape[0]:
         _plane_contacts(scene, active, stats)
+    if scene.walls is not None and scene.walls.triangles.shape[0]:
+        _mesh_contacts(scene, active, stats)
     return stats
 
 
@@ -152,5 +155,48 @@ def _plane_contacts(scene: Scene, active: np.ndarray, stats: StepStats) -> None:
                                             scene.pair_params, hist, scene.dt, force, torque)
     wall_total = np.zeros((P, 3))
     reduce_wall_forces(wp, ww, rows, force, torque, p.force, p.torque, wall_total)
+    stats.wall_contacts += k
+    stats.max_overlap_ratio = max(stats.max_overlap_ratio, float((ov / p.r_eq[wp]).max()))
+
+
+# History key of a mesh feature: kind (face, edge, vertex) above the feature index.
+_FEATURE_STRIDE = 1 << 40
+
+
+def _mesh_contacts(scene: Scene, active: np.ndarray, stats: StepStats) -> None:
+    """Face, edge and vertex contacts with the triangle-mesh walls (geom_mesh); each feature is
+    counted once, history is carried per (particle, feature)."""
+    p = scene.particles
+    walls = scene.walls
+    res = mesh_contacts(walls, scene.shapes, scene.origin, scene.rot, p.shape_id, active,
+                        tol=scene.newton_tol, max_iter=scene.newton_max_iter)
+    stats.newton_failures += res["n_failed"]
+    key = res["kind"] * _FEATURE_STRIDE + res["feature"]
+    order = np.lexsort((key, res["particle"]))
+    wp = res["particle"][order].astype(np.int64)
+    wk = key[order].astype(np.int64)
+    c = scene.contacts
+    hist = np.zeros((wp.size, N_HIST))
+    carry_history(c.mesh_p, c.mesh_key, c.mesh_hist, wp, wk, hist)
+    c.mesh_p, c.mesh_key, c.mesh_hist = wp, wk, hist
+    k = wp.size
+    if k == 0:
+        return
+    ww = walls.wall_id[res["triangle"][order]].astype(np.int64)
+    ov = res["overlap"][order]
+    nrm = res["normal"][order]
+    pts = res["point"][order]
+    rows = np.arange(k, dtype=np.int64)
+    force = np.zeros((k, 3))
+    torque = np.zeros((k, 3))
+    wall_material = np.full(len(walls.names), scene.wall_material, np.int64)
+    stats.sliding += law_hertz_mindlin_wall(rows, wp, ww, np.ones(k, bool), ov, nrm, pts, p.pos,
+                                            p.vel, p.omega, p.quat, p.mass, p.inertia, p.r_eq,
+                                            p.material_id, np.asarray(walls.velocity, float),
+                                            wall_material, scene.pair_params, hist, scene.dt,
+                                            force, torque)
+    wall_total = np.zeros((len(walls.names), 3))
+    reduce_wall_forces(wp, ww, rows, force, torque, p.force, p.torque, wall_total)
+    scene.wall_force = wall_total
     stats.wall_contacts += k
     stats.max_overlap_ratio = max(stats.max_overlap_ratio, float((ov / p.r_eq[wp]).max()))

@@ -113,6 +113,9 @@ class ContactState:
     wall_p: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
     wall_w: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
     wall_hist: np.ndarray = field(default_factory=lambda: np.zeros((0, N_HIST)))
+    mesh_p: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+    mesh_key: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+    mesh_hist: np.ndarray = field(default_factory=lambda: np.zeros((0, N_HIST)))
     rebuilds: int = 0
 
 
@@ -133,6 +136,8 @@ class Scene:
     origin: np.ndarray | None = None
     rot: np.ndarray | None = None
     wall_material: int = 0
+    walls: object | None = None  # state.walls.Walls (triangle meshes)
+    wall_force: np.ndarray | None = None  # (W, 3) load on each mesh wall, N
 
     @classmethod
     def build(cls, shapes: list[Shape], materials: list[MaterialSpec], n: int, dt: float,
@@ -220,4 +225,7 @@ def scene_from_case(case) -> Scene:
     scene.pair_params = table
     scene.particles.status[:] = WAITING
     scene.wall_material = names.index(derive.wall_material_name(case))
+    from polysq_cli.geometry.mesh import build_walls
+
+    scene.walls = build_walls(case.geometry)
     return scene
