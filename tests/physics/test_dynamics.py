@@ -131,8 +131,7 @@ def test_block_slides_down_an_incline_at_the_coulomb_acceleration(mu, angle):
     assert acc == pytest.approx(expected, rel=0.02)
 
 
-@pytest.mark.parametrize("steps", [10_000, pytest.param(100_000, marks=pytest.mark.slow)])
-def test_sphere_at_rest_on_a_plane_does_not_drift(steps):
+def test_sphere_at_rest_on_a_plane_does_not_drift():
     s = Shape.preset("sphere", d_eq=D)
     e_star = E / (2 * (1 - NU**2))
     m = RHO * math.pi * D**3 / 6
@@ -145,7 +144,7 @@ def test_sphere_at_rest_on_a_plane_does_not_drift(steps):
     sc.place(0, (0.001, -0.002, D / 2 - delta), (1, 0, 0, 0))
     start = sc.particles.pos[0].copy()
     prime(sc)
-    advance(sc, steps)
+    advance(sc, 100_000)
     p = sc.particles
     assert np.linalg.norm(p.pos[0] - start) < 1e-3 * delta
     assert np.linalg.norm(p.vel[0]) < 1e-8
