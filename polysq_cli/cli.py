@@ -6,8 +6,10 @@ implemented yet say so and exit 1.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import sys
+import time
 from pathlib import Path
 from typing import Optional
 
@@ -262,10 +264,63 @@ def shape(
 @app.command()
 def run(
     case: Path = typer.Argument(..., help="Case file (YAML).", metavar="CASE.yaml"),
+    force: bool = typer.Option(False, "--force", help="Rerun every stage, even finished ones."),
+    quiet: bool = typer.Option(False, "--quiet", help="No progress display (for scripts)."),
 ) -> None:
-    """Run a case: packing, then hopper discharge, as checkpointed stages under runs/."""
-    _load(case)
-    _not_implemented("run", "the solver pipeline lands with issue 5")
+    """Run a case: packing, then hopper discharge, as checkpointed stages.
+
+    Outputs go to OUTPUT.DIRECTORY/<case>-<hash8>/ (default runs/). A rerun skips finished
+    stages, resumes an interrupted one from its checkpoint and reruns stages whose settings
+    changed.
+    """
+    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+    from polysq_cli.config.load import run_folder_name as folder_name
+    from polysq_cli.pipeline.runner import RunError, run_case
+
+    loaded = _load(case)
+    folder = Path(loaded.output.directory) / folder_name(loaded)
+    log_lines: list[str] = []
+
+    def log(text: str) -> None:
+        stamp = time.strftime("%H:%M:%S")
+        log_lines.append(f"{stamp} {text}")
+        with contextlib.suppress(OSError):
+            with open(folder / "run.log", "a") as fh:
+                fh.write(f"{stamp} {text}\n")
+        if not quiet:
+            typer.echo(text, err=True)
+
+    console = _console()
+    columns = [TextColumn("{task.description}"), BarColumn(), TextColumn("{task.fields[info]}"),
+               TimeElapsedColumn()]
+    with Progress(*columns, console=console, disable=quiet, transient=True) as bar:
+        task = bar.add_task("starting", total=None, info="")
+        state = {"t0": time.perf_counter(), "step0": 0}
+
+        def progress(scene, counters, text):
+            elapsed = time.perf_counter() - state["t0"]
+            rate = (scene.step - counters.start_step) / elapsed if elapsed > 0 else 0.0
+            bar.update(task, description=f"t = {scene.time:.4f} s",
+                       info=f"{text}, {rate:,.0f} steps/s")
+
+        try:
+            results = run_case(loaded, force=force, progress=progress, log=log)
+        except RunError as exc:
+            _fail([str(exc)])
+    table = Table(title=escape(f"{loaded.name}: {folder}"))
+    for col in ("stage", "result", "simulated [s]", "steps", "wall [s]", "Q* [kg/s]", "R^2"):
+        table.add_column(escape(col), justify="right")
+    for r in results:
+        q = r2 = ""
+        if r.summary and r.summary.get("q_star_kg_s") is not None:
+            q = f"{r.summary['q_star_kg_s']:.5g}"
+            r2 = f"{r.summary['r2']:.4f}"
+        table.add_row(r.name, r.finished + (" (skipped)" if r.skipped else "")
+                      + (" (resumed)" if r.resumed else ""), f"{r.sim_time:.4g}",
+                      str(r.steps), f"{r.wall_time:.1f}", q, r2)
+    if not quiet:
+        console.print(table)
 
 
 @app.command()

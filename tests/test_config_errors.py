@@ -116,8 +116,8 @@ RX = {"rx": [0.5, 0.5], "ry": [0.5, 0.5], "rz": [0.5, 0.5]}
 CASES = [
     # --- YAML level -----------------------------------------------------------------------------
     case("yaml-syntax-mapping-in-value",
-         text_replace("    count: 400\n", "    count: 400: 5\n"),
-         needles=("count: 400: 5",), contains=["YAML syntax error"]),
+         text_replace("    count: 300\n", "    count: 300: 5\n"),
+         needles=("count: 300: 5",), contains=["YAML syntax error"]),
     case("yaml-syntax-tab-indent",
          text_replace("seed: 1\n", "seed: 1\n\tgravity: [0, 0, -9.81]\n"),
          needles=("gravity",), contains=["YAML syntax error"]),
@@ -223,16 +223,16 @@ CASES = [
     case("material-unknown-reference", mutated(put(("species", 0, "material"), "steel")),
          "species[0].material", "'steel'", ("species:", "material:"), ["glass"]),
     case("material-several-none-given", mutated(_several_materials),
-         "species[0].material", None, ("species:", "name: sphere"),
+         "species[0].material", None, ("species:", "name: pebble"),
          ["required", "glass", "steel"]),
 
     # --- geometry -----------------------------------------------------------------------------
     case("orifice-longer-than-container", mutated(put(HOPPER + ("orifice_length",), 0.08)),
          "geometry.hopper.orifice_length", "0.08", ("hopper:", "orifice_length:"),
-         ["length", "0.075"]),
-    case("orifice-as-wide-as-container", mutated(put(HOPPER + ("orifice_width",), 0.075)),
-         "geometry.hopper.orifice_width", "0.075", ("hopper:", "orifice_width:"),
-         ["width", "0.075"]),
+         ["length", "0.04"]),
+    case("orifice-as-wide-as-container", mutated(put(HOPPER + ("orifice_width",), 0.04)),
+         "geometry.hopper.orifice_width", "0.04", ("hopper:", "orifice_width:"),
+         ["width", "0.04"]),
     case("base-angle-90", mutated(put(HOPPER + ("base_angle_deg",), 90.0)),
          "geometry.hopper.base_angle_deg", "90.0", ("hopper:", "base_angle_deg:"), ["85"]),
     case("base-angle-negative", mutated(put(HOPPER + ("base_angle_deg",), -5.0)),
@@ -257,7 +257,7 @@ CASES = [
 
     # --- species and fitting ------------------------------------------------------------------
     case("species-duplicate-name", mutated(_dup_species),
-         "species[1].name", "'sphere'", ("species:", "name: sphere", "name: sphere"),
+         "species[1].name", "'pebble'", ("species:", "name: pebble", "name: pebble"),
          ["duplicate", "species[0]"]),
     case("species-too-many-particles", mutated(put(("species", 0, "count"), 1_000_000)),
          "species[0].count", "1000000", ("count:",), ["cannot fit"]),
@@ -368,7 +368,7 @@ def err_lines(proc) -> list[str]:
 
 BAD_FIELDS = mutated(put(("species", 0, "d_eq"), "5 mm"), put(("species", 0, "count"), "many"),
                      put(("colour",), "red"))
-BAD_SYNTAX = text_replace("    count: 400\n", "    count: 400: 5\n")
+BAD_SYNTAX = text_replace("    count: 300\n", "    count: 300: 5\n")
 BAD_CROSS = mutated(put(HOPPER + ("orifice_length",), 0.08),
                     put(HOPPER + ("orifice_width",), 0.08))
 BAD_FILES = {"fields.yaml": (BAD_FIELDS, 3), "syntax.yaml": (BAD_SYNTAX, 1),
@@ -428,20 +428,14 @@ def test_cli_run_bad_file(tmp_path):
     assert "not implemented" not in proc.stderr
 
 
-def test_cli_run_valid_case_not_implemented():
-    proc = polysq("run", "configs/quickstart.yaml")
-    assert proc.returncode == 1, proc
-    assert "not implemented" in proc.stderr
-
-
 def test_cli_validate_quickstart_prints_species_table():
     proc = polysq("validate", "configs/quickstart.yaml")
     assert proc.returncode == 0, proc
     assert proc.stderr == ""
     for column in ("species", "class", "count", "d_eq [mm]", "mass [kg]", "R_bound [mm]"):
         assert column in proc.stdout, column
-    row = next(ln for ln in proc.stdout.splitlines() if " sphere " in ln and "400" in ln)
-    assert "1.6362e-04" in row  # mass of a 5 mm glass sphere: pi/6 * 0.005^3 * 2500 kg
+    row = next(ln for ln in proc.stdout.splitlines() if " pebble " in ln and "300" in ln)
+    assert "1.6362e-04" in row  # mass of any 5 mm d_eq glass body: pi/6 * 0.005^3 * 2500 kg
     assert "quickstart" in proc.stdout
 
 

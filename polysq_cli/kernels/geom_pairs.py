@@ -14,10 +14,13 @@ normal (3, unit, from i to j), point (3, m, the midway point), status (ST_*), it
 iterations). Returns the number of rows whose solve did not converge.
 
 Lengths are normalised per pair by L = r_i + r_j and shifted to O_i before solving, so the
-tolerances are relative.
+tolerances are relative. The Newton kernels run their rows in parallel; each row writes only
+its own outputs and history, so the results do not depend on the thread count.
 """
 
 import math
+
+import numba
 
 from polysq_cli.kernels._jit import jit
 from polysq_cli.kernels.constants import (H_MU, H_OCT, H_WARM, H_X0_X, H_X0_Y, H_X0_Z,
@@ -129,12 +132,12 @@ def geom_sphere_sphere(rows, pair_i, pair_j, origin, rot, shape_id, semi_axes, b
     return 0
 
 
-@jit
+@jit(parallel=True)
 def geom_sq_sq(rows, pair_i, pair_j, origin, rot, shape_id, semi_axes, blockiness, r_bound,
                hist, tol, max_iter, touch, overlap, normal, point, status, iters):
     """Symmetric superquadrics and ellipsoids (one body each, no octant logic)."""
     failures = 0
-    for m in range(rows.shape[0]):
+    for m in numba.prange(rows.shape[0]):
         k = rows[m]
         i = pair_i[k]
         j = pair_j[k]
@@ -154,13 +157,13 @@ def geom_sq_sq(rows, pair_i, pair_j, origin, rot, shape_id, semi_axes, blockines
     return failures
 
 
-@jit
+@jit(parallel=True)
 def geom_polysq_polysq(rows, pair_i, pair_j, origin, rot, shape_id, semi_axes, blockiness,
                        r_bound, hist, tol, max_iter, touch, overlap, normal, point, status,
                        iters):
     """Poly-superquadrics: octant OBBs, octant-pair Newton, octant check (geom_polysq)."""
     failures = 0
-    for m in range(rows.shape[0]):
+    for m in numba.prange(rows.shape[0]):
         k = rows[m]
         i = pair_i[k]
         j = pair_j[k]

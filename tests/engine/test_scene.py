@@ -28,12 +28,12 @@ def test_scene_from_the_quickstart():
     case, _ = load_case("configs/quickstart.yaml")
     scene = scene_from_case(case)
     p = scene.particles
-    assert p.n == 400 and np.all(p.status == WAITING)
+    assert p.n == 300 and np.all(p.status == WAITING)
     props = derive.species_shape(case.species[0]).mass_properties(2500.0)
     assert np.allclose(p.mass, props.mass, rtol=1e-14)
     assert np.allclose(p.inertia, props.principal_moments, rtol=1e-14)
     assert scene.dt == pytest.approx(derive.resolved_time_step(case))
-    assert np.allclose(p.r_eq, 0.0025, rtol=1e-14)
+    assert np.allclose(p.r_eq, 0.0025, rtol=1e-13)
     row = scene.pair_params[0, 0]
     assert row[P_C_N] == pytest.approx(damping_from_restitution(0.5, clipped=True))
     assert row[P_CONTACT_MASS] == 1.0

@@ -1,0 +1,238 @@
+"""trajectory.h5: static data once, per-frame particle state chunked by frame (DESIGN.md §5).
+
+Layout (format ``polysq-trajectory``, version ``FORMAT_VERSION``)::
+
+    /            attrs: format, format_version, program, n_particles, units_length ("m"),
+                        units_velocity ("m/s"), units_angular_velocity ("rad/s"),
+                        units_time ("s"), quat_frame, pos_reference, status_codes (JSON),
+                        compression
+    /static      the caller's arrays (shape ids, masses, ...), written once
+    /frames      time (F,) s, pos (F, N, 3) m, quat (F, N, 4), vel (F, N, 3) m/s,
+                 omega (F, N, 3) rad/s (float64); status (F, N) int8; each with a ``units``
+                 attribute (quat: "1", status: "code")
+
+The frame datasets are resizable along F, gzip-compressed (level 4, shuffle filter) and chunked
+one frame per chunk (``time``: ``TIME_CHUNK`` frames per chunk, one chunk per frame would cost
+more in index than in data). N never changes; ``status`` marks waiting and discharged particles
+(``state.particles`` codes). Positions are mass centres; ``quat`` rotates the principal frame to
+the world, (w, x, y, z).
+
+``append`` writes the per-particle datasets first and ``time`` last, so after a crash the length
+of ``time`` bounds the complete frames; by default every frame is flushed to disk.
+``TrajectoryWriter.resume`` reopens a file and drops every frame after the checkpoint time, so a
+resumed run holds exactly the frames of an uninterrupted one.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import h5py
+import numpy as np
+
+from polysq_cli import __version__
+from polysq_cli.state.particles import ACTIVE, DISCHARGED, WAITING
+
+FORMAT = "polysq-trajectory"
+FORMAT_VERSION = 1
+TRAJECTORY_NAME = "trajectory.h5"
+GZIP_LEVEL = 4
+TIME_CHUNK = 1024
+
+#: name -> (per-particle tail shape, dtype, units); ``time`` is handled apart.
+FRAME_FIELDS = {
+    "pos": ((3,), np.float64, "m"),
+    "quat": ((4,), np.float64, "1"),
+    "vel": ((3,), np.float64, "m/s"),
+    "omega": ((3,), np.float64, "rad/s"),
+    "status": ((), np.int8, "code"),
+}
+
+
+class TrajectoryWriter:
+    """Appends frames of N particles to a trajectory file (see the module docstring).
+
+    ``flush_every`` frames are buffered by HDF5 before the file is flushed (1: every frame).
+    Usable as a context manager.
+    """
+
+    def __init__(self, path, static: dict[str, np.ndarray], n: int, *, flush_every: int = 1):
+        self.path = Path(path)
+        self.n = int(n)
+        if self.n < 1:
+            raise ValueError(f"trajectory {self.path}: needs at least one particle, got {n}")
+        self.flush_every = max(1, int(flush_every))
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        f = h5py.File(self.path, "w")
+        try:
+            a = f.attrs
+            a["format"] = FORMAT
+            a["format_version"] = FORMAT_VERSION
+            a["program"] = f"polysq {__version__}"
+            a["n_particles"] = self.n
+            a["units_length"] = "m"
+            a["units_velocity"] = "m/s"
+            a["units_angular_velocity"] = "rad/s"
+            a["units_time"] = "s"
+            a["quat_frame"] = "principal -> world, (w, x, y, z)"
+            a["pos_reference"] = "mass centre"
+            a["status_codes"] = json.dumps({"active": ACTIVE, "waiting": WAITING,
+                                            "discharged": DISCHARGED})
+            a["compression"] = f"gzip {GZIP_LEVEL}, shuffle, one frame per chunk"
+            g = f.create_group("static")
+            for name, value in static.items():
+                arr = np.asarray(value)
+                if arr.dtype.kind == "U":
+                    g.create_dataset(name, data=arr.astype(object),
+                                     dtype=h5py.string_dtype())
+                else:
+                    g.create_dataset(name, data=arr)
+            fr = f.create_group("frames")
+            t = fr.create_dataset("time", shape=(0,), maxshape=(None,), dtype=np.float64,
+                                  chunks=(TIME_CHUNK,), compression="gzip",
+                                  compression_opts=GZIP_LEVEL, shuffle=True)
+            t.attrs["units"] = "s"
+            for name, (tail, dtype, units) in FRAME_FIELDS.items():
+                ds = fr.create_dataset(name, shape=(0, self.n) + tail,
+                                       maxshape=(None, self.n) + tail, dtype=dtype,
+                                       chunks=(1, self.n) + tail, compression="gzip",
+                                       compression_opts=GZIP_LEVEL, shuffle=True)
+                ds.attrs["units"] = units
+            f.flush()
+        except BaseException:
+            f.close()
+            raise
+        self._attach(f)
+
+    def _attach(self, f: h5py.File) -> None:
+        self._f = f
+        self._frames = f["frames"]
+        self._pending = 0
+        t = self._frames["time"]
+        self._last_time = float(t[-1]) if t.shape[0] else -np.inf
+
+    @classmethod
+    def resume(cls, path, n: int, up_to_time: float, *, flush_every: int = 1
+               ) -> "TrajectoryWriter":
+        """Reopen ``path`` for appending, keeping only the complete frames with
+        time <= ``up_to_time``. ValueError naming the file when it is missing, unreadable,
+        not a trajectory or holds another number of particles."""
+        path = Path(path)
+        if not path.is_file():
+            raise ValueError(f"trajectory {path} does not exist")
+        try:
+            f = h5py.File(path, "r+")
+        except OSError as exc:
+            raise ValueError(f"trajectory {path} cannot be opened: {_one_line(exc)}") from None
+        try:
+            if f.attrs.get("format") != FORMAT or "frames" not in f:
+                raise ValueError(f"trajectory {path} is not a polysq trajectory")
+            if f.attrs.get("format_version") != FORMAT_VERSION:
+                raise ValueError(f"trajectory {path} has format version "
+                                 f"{f.attrs.get('format_version')}, this program writes "
+                                 f"version {FORMAT_VERSION}")
+            stored_n = int(f.attrs["n_particles"])
+            if stored_n != int(n):
+                raise ValueError(f"trajectory {path} holds {stored_n} particles, this scene "
+                                 f"has {n}")
+            fr = f["frames"]
+            complete = min(fr[name].shape[0] for name in ("time", *FRAME_FIELDS))
+            times = fr["time"][:complete]
+            if np.any(np.diff(times) <= 0):
+                raise ValueError(f"trajectory {path}: frame times are not increasing")
+            keep = int(np.searchsorted(times, float(up_to_time), side="right"))
+            for name in ("time", *FRAME_FIELDS):
+                ds = fr[name]
+                ds.resize(keep, axis=0)
+            f.flush()
+        except BaseException as exc:
+            f.close()
+            if isinstance(exc, (OSError, KeyError)):
+                raise ValueError(f"trajectory {path} is damaged: {_one_line(exc)}") from None
+            raise
+        self = cls.__new__(cls)
+        self.path = path
+        self.n = stored_n
+        self.flush_every = max(1, int(flush_every))
+        self._attach(f)
+        return self
+
+    @property
+    def frames(self) -> int:
+        return int(self._frames["time"].shape[0])
+
+    def append(self, time, pos, quat, vel, omega, status) -> None:
+        """Add one frame (time in s; arrays of N rows; status as ``state.particles`` codes)."""
+        time = float(time)
+        if not time > self._last_time:
+            raise ValueError(f"trajectory {self.path}: frame time {time!r} does not follow "
+                             f"{self._last_time!r}")
+        values = {"pos": pos, "quat": quat, "vel": vel, "omega": omega, "status": status}
+        arrays = {}
+        for name, (tail, dtype, _) in FRAME_FIELDS.items():
+            arr = np.asarray(values[name])
+            want = (self.n,) + tail
+            if arr.shape != want:
+                raise ValueError(f"trajectory {self.path}: {name} has shape {arr.shape}, "
+                                 f"expected {want}")
+            if dtype is np.int8:
+                if arr.size and (arr.min() < np.iinfo(np.int8).min
+                                 or arr.max() > np.iinfo(np.int8).max):
+                    raise ValueError(f"trajectory {self.path}: status codes out of int8 range")
+            arrays[name] = arr.astype(dtype, copy=False)
+        k = self.frames
+        for name, arr in arrays.items():
+            ds = self._frames[name]
+            ds.resize(k + 1, axis=0)
+            ds[k] = arr
+        t = self._frames["time"]
+        t.resize(k + 1, axis=0)
+        t[k] = time
+        self._last_time = time
+        self._pending += 1
+        if self._pending >= self.flush_every:
+            self.flush()
+
+    def flush(self) -> None:
+        self._f.flush()
+        self._pending = 0
+
+    def close(self) -> None:
+        if self._f.id.valid:
+            self._f.flush()
+            self._f.close()
+
+    def __enter__(self) -> "TrajectoryWriter":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+def _one_line(exc: BaseException) -> str:
+    text = str(exc).strip().splitlines()
+    return text[0] if text else type(exc).__name__
+
+
+def read_trajectory(path) -> dict:
+    """The whole file in memory: ``{"attrs": {...}, "static": {...}, "time": (F,),
+    "pos": (F, N, 3), "quat", "vel", "omega", "status": (F, N) int8}``."""
+    path = Path(path)
+    with h5py.File(path, "r") as f:
+        if f.attrs.get("format") != FORMAT:
+            raise ValueError(f"trajectory {path} is not a polysq trajectory")
+        out = {"attrs": {k: (v.item() if isinstance(v, np.generic) else v)
+                         for k, v in f.attrs.items()}}
+        static = {}
+        for name, ds in f["static"].items():
+            value = ds[()]
+            if h5py.check_string_dtype(ds.dtype) is not None:
+                value = ds.asstr()[()]
+            static[name] = value
+        out["static"] = static
+        fr = f["frames"]
+        out["time"] = fr["time"][()]
+        for name in FRAME_FIELDS:
+            out[name] = fr[name][()]
+    return out

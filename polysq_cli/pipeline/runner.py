@@ -1,0 +1,272 @@
+"""``polysq run``: packing then discharge as checkpointed stages under runs/<case>-<hash8>/.
+
+Layout (DESIGN.md §5)::
+
+    runs/<case>-<hash8>/  config.resolved.yaml  manifest.json  run.log
+      01_packing/    trajectory.h5  series.csv  checkpoint.h5  final.h5  done.json
+      02_discharge/  trajectory.h5  series.csv  discharge.csv  checkpoint.h5  final.h5
+                     summary.json  done.json
+
+A stage is done when its done.json carries its stage hash (its own settings plus everything
+upstream, output settings excluded); a rerun skips it, resumes an interrupted stage from its
+checkpoint, and reruns stages whose inputs changed.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import fcntl
+import hashlib
+import json
+import math
+import os
+import platform
+import tempfile
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from polysq_cli import __version__
+from polysq_cli.config.load import config_hash, resolved, resolved_yaml, run_folder_name
+from polysq_cli.config.schema import Case, DischargeStage, PackingStage
+from polysq_cli.engine.scene import Scene, scene_from_case
+from polysq_cli.geometry.mesh import orifice_z
+from polysq_cli.io.checkpoint import latest_checkpoint, load_checkpoint, save_checkpoint
+from polysq_cli.io.series import SeriesWriter
+from polysq_cli.io.trajectory import TrajectoryWriter
+from polysq_cli.pipeline.insertion import Box
+from polysq_cli.pipeline.stages import (DISCHARGE_COLUMNS, SERIES_COLUMNS, Counters,
+                                        StageWriters, flow_rate, run_discharge, run_packing)
+
+
+class RunError(Exception):
+    """A run that cannot proceed (locked folder, unwritable output): one line for the user."""
+
+
+def write_atomic(path: Path, text: str) -> None:
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    with os.fdopen(fd, "w") as fh:
+        fh.write(text)
+        fh.flush()
+        os.fsync(fh.fileno())
+    os.replace(tmp, path)
+
+
+def stage_hashes(case: Case) -> list[str]:
+    """Hash of each stage: the physics of the case (output settings excluded) and the stages up
+    to and including this one."""
+    data = resolved(case)
+    data.pop("output", None)
+    stages = data.pop("stages")
+    out = []
+    for k in range(len(stages)):
+        blob = json.dumps({"case": data, "stages": stages[: k + 1]}, sort_keys=True)
+        out.append(hashlib.sha256(blob.encode()).hexdigest())
+    return out
+
+
+@dataclass
+class StageResult:
+    name: str
+    kind: str
+    finished: str
+    skipped: bool
+    resumed: bool
+    steps: int
+    sim_time: float
+    wall_time: float
+    summary: dict | None = None
+
+
+@contextlib.contextmanager
+def folder_lock(folder: Path):
+    """An exclusive lock on the run folder, so two runs cannot write it at once."""
+    path = folder / ".lock"
+    fh = open(path, "a+")
+    try:
+        fcntl.flock(fh.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        fh.close()
+        raise RunError(f"{folder}: another polysq run is using this run folder; wait for it "
+                       "or stop it") from None
+    try:
+        yield
+    finally:
+        fcntl.flock(fh.fileno(), fcntl.LOCK_UN)
+        fh.close()
+
+
+def _insertion_box(case: Case, stage: PackingStage) -> Box:
+    c = case.geometry.container
+    return Box(np.array([-c.length / 2, -c.width / 2, stage.insertion.region_bottom * c.height]),
+               np.array([c.length / 2, c.width / 2, c.height]))
+
+
+def _static(scene: Scene) -> dict:
+    p = scene.particles
+    sh = scene.shapes
+    return dict(shape_id=p.shape_id, material_id=p.material_id, mass=p.mass, inertia=p.inertia,
+                r_eq=p.r_eq, semi_axes=sh.semi_axes, blockiness=sh.blockiness,
+                centroid=sh.centroid, q_principal=sh.q_principal)
+
+
+def run_case(case: Case, *, force: bool = False, progress=None, log=None) -> list[StageResult]:
+    """Run every stage of ``case``; returns one result per stage."""
+    root = Path(case.output.directory)
+    folder = root / run_folder_name(case)
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise RunError(f"output.directory: cannot create {folder}: {exc.strerror}") from None
+    if not os.access(folder, os.W_OK):
+        raise RunError(f"output.directory: {folder} is not writable")
+    with folder_lock(folder):
+        return _run_locked(case, folder, force, progress, log)
+
+
+def _log(log, text):
+    if log is not None:
+        log(text)
+
+
+def _run_locked(case: Case, folder: Path, force: bool, progress, log) -> list[StageResult]:
+    write_atomic(folder / "config.resolved.yaml", resolved_yaml(case))
+    manifest_path = folder / "manifest.json"
+    manifest = dict(polysq=__version__, python=platform.python_version(),
+                    numpy=np.__version__, config_hash=config_hash(case),
+                    started=time.strftime("%Y-%m-%dT%H:%M:%S%z"), stages=[])
+    hashes = stage_hashes(case)
+    scene = scene_from_case(case)
+    results = []
+    previous_final: tuple[Path, str, str] | None = None
+    for k, stage in enumerate(case.stages):
+        sdir = folder / f"{k + 1:02d}_{stage.name}"
+        sdir.mkdir(exist_ok=True)
+        done_path = sdir / "done.json"
+        h = hashes[k]
+        if not force and done_path.exists():
+            done = json.loads(done_path.read_text())
+            if done.get("stage_hash") == h:
+                load_checkpoint(sdir / "final.h5", scene, config_hash=h, stage=stage.name)
+                previous_final = (sdir / "final.h5", h, stage.name)
+                results.append(StageResult(stage.name, stage.kind, done["finished"], True, False,
+                                           done["steps"], done["sim_time_s"], 0.0,
+                                           done.get("summary")))
+                _log(log, f"{stage.name}: done earlier ({done['finished']}), skipped")
+                continue
+        res = _run_stage(case, scene, stage, sdir, h, previous_final, force, progress, log)
+        results.append(res)
+        previous_final = (sdir / "final.h5", h, stage.name)
+        manifest["stages"].append(dict(name=stage.name, kind=stage.kind, finished=res.finished,
+                                       steps=res.steps, wall_time_s=res.wall_time))
+        # Everything downstream must rerun once this stage has run again.
+        force = True
+    manifest["finished"] = time.strftime("%Y-%m-%dT%H:%M:%S%z")
+    write_atomic(manifest_path, json.dumps(manifest, indent=2))
+    return results
+
+
+def _run_stage(case, scene, stage, sdir: Path, h: str, previous_final, force, progress, log):
+    t0 = time.perf_counter()
+    ckpt = None if force else latest_checkpoint(sdir)
+    rng = np.random.default_rng(case.seed)
+    counters = None
+    resumed = False
+    if ckpt is not None:
+        try:
+            rng, raw = load_checkpoint(ckpt, scene, config_hash=h, stage=stage.name)
+            counters = Counters.from_dict(raw)
+            resumed = True
+            _log(log, f"{stage.name}: resuming from {ckpt.name} at t = {scene.time:.6g} s")
+        except ValueError as exc:
+            _log(log, f"{stage.name}: {exc}; starting the stage again")
+            counters = None
+    if counters is None:
+        scene_reset = scene_from_case(case)
+        scene.__dict__.update(scene_reset.__dict__)
+        if previous_final is not None:
+            path, h_prev, name_prev = previous_final
+            load_checkpoint(path, scene, config_hash=h_prev, stage=name_prev)
+        counters = Counters(start_step=scene.step)
+        for stale in ("series.csv", "discharge.csv", "trajectory.h5", "summary.json",
+                      "done.json", "checkpoint.h5", "checkpoint.h5.prev"):
+            (sdir / stale).unlink(missing_ok=True)
+    n = scene.particles.n
+    if resumed:
+        series = SeriesWriter.resume(sdir / "series.csv", SERIES_COLUMNS, scene.time)
+        frames = TrajectoryWriter.resume(sdir / "trajectory.h5", n, scene.time)
+    else:
+        series = SeriesWriter(sdir / "series.csv", SERIES_COLUMNS)
+        frames = TrajectoryWriter(sdir / "trajectory.h5", _static(scene), n)
+    writers = StageWriters(series=series, frames=frames)
+
+    def checkpoint(sc, c):
+        save_checkpoint(sdir / "checkpoint.h5", sc, config_hash=h, stage=stage.name, rng=rng,
+                        counters=c.as_dict())
+        series.flush()
+        frames.flush()
+        if writers.discharge is not None:
+            writers.discharge.flush()
+
+    writers.checkpoint = checkpoint
+    writers.progress = progress
+    summary = None
+    try:
+        if isinstance(stage, PackingStage):
+            run_packing(scene, stage, _insertion_box(case, stage), rng, counters, writers,
+                        case.output)
+        else:
+            t_since = (scene.step - counters.start_step) * scene.dt
+            if resumed:
+                writers.discharge = SeriesWriter.resume(sdir / "discharge.csv", DISCHARGE_COLUMNS,
+                                                        t_since)
+                writers.records = _read_records(sdir / "discharge.csv")
+            else:
+                writers.discharge = SeriesWriter(sdir / "discharge.csv", DISCHARGE_COLUMNS)
+            z_cut = orifice_z(case.geometry) - stage.cut_below_orifice
+            run_discharge(scene, stage, z_cut, counters, writers, case.output)
+            summary = _summary(stage, counters, writers.records, scene,
+                               time.perf_counter() - t0)
+    finally:
+        series.close()
+        frames.close()
+        if writers.discharge is not None:
+            writers.discharge.close()
+    save_checkpoint(sdir / "final.h5", scene, config_hash=h, stage=stage.name, rng=rng,
+                    counters=counters.as_dict())
+    wall = time.perf_counter() - t0
+    if summary is not None:
+        write_atomic(sdir / "summary.json", json.dumps(summary, indent=2))
+    done = dict(stage_hash=h, finished=counters.finished, steps=scene.step - counters.start_step,
+                sim_time_s=(scene.step - counters.start_step) * scene.dt, wall_time_s=wall,
+                newton_failures=counters.newton_failures, summary=summary)
+    write_atomic(sdir / "done.json", json.dumps(done, indent=2))
+    (sdir / "checkpoint.h5").unlink(missing_ok=True)
+    (sdir / "checkpoint.h5.prev").unlink(missing_ok=True)
+    _log(log, f"{stage.name}: {counters.finished} after {done['sim_time_s']:.4g} s simulated, "
+              f"{wall:.1f} s wall")
+    return StageResult(stage.name, stage.kind, counters.finished, False, resumed, done["steps"],
+                       done["sim_time_s"], wall, summary)
+
+
+def _read_records(path: Path) -> list[dict]:
+    import pandas as pd
+
+    if not path.exists():
+        return []
+    return pd.read_csv(path).to_dict("records")
+
+
+def _summary(stage: DischargeStage, counters: Counters, records, scene, wall) -> dict:
+    fr = flow_rate(records, tuple(stage.flow_rate_window))
+    nan = lambda x: None if x is None or (isinstance(x, float) and math.isnan(x)) else x  # noqa
+    return dict(q_star_kg_s=nan(fr.q_star), flow_rate_window=list(fr.window),
+                window_time_s=[nan(fr.t_window[0]), nan(fr.t_window[1])], r2=nan(fr.r2),
+                fit_points=fr.points, bed_mass_kg=counters.bed_mass,
+                discharged_mass_kg=counters.discharged_mass,
+                discharged_fraction=counters.discharged_mass / counters.bed_mass
+                if counters.bed_mass else 0.0,
+                jammed=counters.finished == "jammed", finished=counters.finished,
+                wall_time_s=wall, steps=scene.step - counters.start_step)
