@@ -78,7 +78,7 @@ import numpy as np
 
 from polysq_cli.kernels._jit import jit
 from polysq_cli.kernels.constants import SPHERE
-from polysq_cli.kernels.geom_sq import surface_along
+from polysq_cli.kernels.geom_sq import surface_along, solve_sym3
 from polysq_cli.kernels.geom_wall import plane_contact
 from polysq_cli.kernels.quat import rot_apply, rot_apply_t
 from polysq_cli.kernels.shapefn import octant_axes, sq_gauge_grad, sq_gauge_hess
@@ -457,24 +457,6 @@ def _edge_golden(lo, hi, O, R, semi, n1, n2, sphere, ex, ey, ez, nax, nay, naz, 
 
 # ---------------------------------------------------------------------------- vertex: nearest point
 @jit
-def _solve_sym3(axx, ayy, azz, axy, axz, ayz, bx, by, bz):
-    """Solve a symmetric 3x3 system by cofactors; returns (ok, x, y, z)."""
-    c00 = ayy * azz - ayz * ayz
-    c01 = axz * ayz - axy * azz
-    c02 = axy * ayz - axz * ayy
-    det = axx * c00 + axy * c01 + axz * c02
-    scale = abs(axx) + abs(ayy) + abs(azz)
-    if not (abs(det) > 1e-14 * scale * scale * scale):
-        return False, 0.0, 0.0, 0.0
-    c11 = axx * azz - axz * axz
-    c12 = axy * axz - axx * ayz
-    c22 = axx * ayy - axy * axy
-    inv = 1.0 / det
-    return (True, (c00 * bx + c01 * by + c02 * bz) * inv, (c01 * bx + c11 * by + c12 * bz) * inv,
-            (c02 * bx + c12 * by + c22 * bz) * inv)
-
-
-@jit
 def _nearest_merit(yx, yy, yz, lam, vx, vy, vz, semi, n1, n2, scale):
     a, b, c = octant_axes(yx, yy, yz, semi)
     g, gx, gy, gz = sq_gauge_grad(yx, yy, yz, a, b, c, n1, n2)
@@ -533,9 +515,9 @@ def _vertex_nearest(O, R, semi, n1, n2, Vx, Vy, Vz, scale, tol, max_iter):
         axx = 1.0 - lam * hxx
         ayy = 1.0 - lam * hyy
         azz = 1.0 - lam * hzz
-        ok1, ux, uy, uz = _solve_sym3(axx, ayy, azz, -lam * hxy, -lam * hxz, -lam * hyz,
+        ok1, ux, uy, uz = solve_sym3(axx, ayy, azz, -lam * hxy, -lam * hxz, -lam * hyz,
                                       -rx, -ry, -rz)
-        ok2, wx, wy, wz = _solve_sym3(axx, ayy, azz, -lam * hxy, -lam * hxz, -lam * hyz,
+        ok2, wx, wy, wz = solve_sym3(axx, ayy, azz, -lam * hxy, -lam * hxz, -lam * hyz,
                                       gx, gy, gz)
         den = gx * wx + gy * wy + gz * wz
         if not (ok1 and ok2) or den == 0.0:

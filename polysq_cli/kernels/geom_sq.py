@@ -126,7 +126,7 @@ def _q_world(X, O, R, semi, n1, n2, oct_code):
 
 
 @jit
-def _solve_sym3(axx, ayy, azz, axy, axz, ayz, bx, by, bz):
+def solve_sym3(axx, ayy, azz, axy, axz, ayz, bx, by, bz):
     """Solve a symmetric 3x3 system by cofactors; returns (ok, x, y, z)."""
     c00 = ayy * azz - ayz * ayz
     c01 = axz * ayz - axy * azz
@@ -224,10 +224,10 @@ def midway_solve(Oi, Ri, semi_i, n1i, n2i, oct_i, Oj, Rj, semi_j, n1j, n2j, oct_
         axz += rho * cx * cz
         ayz += rho * cy * cz
         # (A + rho c c^T) dX + b dmu = -r1 - rho c r2 ;  c . dX = -r2 ;  b = grad q_j.
-        ok1, ux, uy, uz = _solve_sym3(axx, ayy, azz, axy, axz, ayz,
+        ok1, ux, uy, uz = solve_sym3(axx, ayy, azz, axy, axz, ayz,
                                       -r1x - rho * cx * r2, -r1y - rho * cy * r2,
                                       -r1z - rho * cz * r2)
-        ok2, wx, wy, wz = _solve_sym3(axx, ayy, azz, axy, axz, ayz, jx, jy, jz)
+        ok2, wx, wy, wz = solve_sym3(axx, ayy, azz, axy, axz, ayz, jx, jy, jz)
         if not (ok1 and ok2):
             return SINGULAR, X, mu, math.sqrt(qi), it
         den = cx * wx + cy * wy + cz * wz
@@ -303,7 +303,7 @@ def _inner_minimise(X, a, Oi, Ri, semi_i, n1i, n2i, oct_i, Oj, Rj, semi_j, n1j, 
         hyy = a * iyy + b * jyy
         hzz = a * izz + b * jzz
         lam = 1e-10 * (abs(hxx) + abs(hyy) + abs(hzz)) + 1e-300
-        ok, dx, dy, dz = _solve_sym3(hxx + lam, hyy + lam, hzz + lam, a * ixy + b * jxy,
+        ok, dx, dy, dz = solve_sym3(hxx + lam, hyy + lam, hzz + lam, a * ixy + b * jxy,
                                      a * ixz + b * jxz, a * iyz + b * jyz, -wx, -wy, -wz)
         if not ok or dx * wx + dy * wy + dz * wz >= 0.0:
             dx, dy, dz = -wx, -wy, -wz

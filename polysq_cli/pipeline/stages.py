@@ -93,6 +93,19 @@ def _frame(scene: Scene, writers: StageWriters) -> None:
         writers.frames.append(scene.time, p.pos, p.quat, p.vel, p.omega, p.status)
 
 
+def _progress(scene: Scene, counters: Counters, writers: StageWriters, text: str) -> None:
+    if writers.progress is not None:
+        writers.progress(scene, counters, text)
+
+
+def _output_event(kind: str, scene: Scene, counters: Counters, writers: StageWriters) -> None:
+    """The events every stage shares: trajectory frames and checkpoints."""
+    if kind == "frame":
+        _frame(scene, writers)
+    elif kind == "checkpoint" and writers.checkpoint is not None:
+        writers.checkpoint(scene, counters)
+
+
 def _run_loop(scene: Scene, counters: Counters, writers: StageWriters, periods: dict,
               on_event, done) -> None:
     """Advance until ``done(scene, counters)``; ``on_event(kind)`` runs at each event step.
@@ -152,14 +165,10 @@ def run_packing(scene: Scene, stage, box: Box, rng: np.random.Generator, counter
                 counters.quiet_since_step = scene.step
             elif not calm:
                 counters.quiet_since_step = -1
-            if writers.progress is not None:
-                writers.progress(scene, counters,
-                                 f"{row['n_active']} inserted, KE/particle "
-                                 f"{row['kinetic_energy_j'] / n:.2e} J")
-        elif kind == "frame":
-            _frame(scene, writers)
-        elif kind == "checkpoint" and writers.checkpoint is not None:
-            writers.checkpoint(scene, counters)
+            _progress(scene, counters, writers, f"{row['n_active']} inserted, KE/particle "
+                                                f"{row['kinetic_energy_j'] / n:.2e} J")
+        else:
+            _output_event(kind, scene, counters, writers)
 
     def done(sc, c):
         if c.quiet_since_step >= 0 and sc.step - c.quiet_since_step >= settle_steps:
@@ -243,13 +252,10 @@ def run_discharge(scene: Scene, stage, z_cut: float, counters: Counters, writers
             row = _series_row(scene, counters, stats)
             if writers.series is not None:
                 writers.series.append(row)
-            if writers.progress is not None:
-                writers.progress(scene, counters, f"{row['n_discharged']} discharged, "
-                                 f"{counters.discharged_mass / counters.bed_mass:.1%}")
-        elif kind == "frame":
-            _frame(scene, writers)
-        elif kind == "checkpoint" and writers.checkpoint is not None:
-            writers.checkpoint(scene, counters)
+            _progress(scene, counters, writers, f"{row['n_discharged']} discharged, "
+                                                f"{counters.discharged_mass / counters.bed_mass:.1%}")
+        else:
+            _output_event(kind, scene, counters, writers)
 
     def done(sc, c):
         if c.discharged_mass >= stop.discharged_fraction * c.bed_mass * (1 - 1e-12):
