@@ -11,6 +11,10 @@ Everything here is SI: metres, kilograms, seconds; ``Shape`` semi-axes are in me
 
 from __future__ import annotations
 
+from dataclasses import dataclass as _dataclass
+
+import numpy as _np
+
 from polysq_cli.shapes import PRESET_NAMES, MassProperties, Shape, ShapeError
 
 __all__ = ["Contact", "MassProperties", "PRESET_NAMES", "PlaneContact", "Shape", "ShapeError",
@@ -33,10 +37,6 @@ def mass_properties(shape: Shape, density: float) -> MassProperties:
 
 
 # -- contact geometry ---------------------------------------------------------------------------
-from dataclasses import dataclass as _dataclass  # noqa: E402
-
-import numpy as _np  # noqa: E402
-
 
 @_dataclass(frozen=True)
 class Contact:

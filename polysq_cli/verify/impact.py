@@ -23,6 +23,7 @@ import numpy as np
 
 from polysq_cli.engine.scene import MaterialSpec, Planes, Scene
 from polysq_cli.engine.step import advance, prime
+from polysq_cli.kernels.geom_wall import plane_contact
 from polysq_cli.kernels.integrate import angular_velocity
 from polysq_cli.shapes import Shape
 
@@ -93,8 +94,7 @@ def simulate(phi0_deg: float, variant: str = "restitution", dt: float = 1e-6,
             t_last = scene.time
         if record:
             angular_velocity(part.quat, part.angmom, part.inertia, part.omega)
-            ov = float(scene.contacts.wall_hist.shape[0] and _overlap(scene))
-            rows.append((scene.time, -R0 * part.omega[0, 1], -part.vel[0, 2], ov))
+            rows.append((scene.time, -R0 * part.omega[0, 1], -part.vel[0, 2], _overlap(scene)))
         if t_first is not None and not stats.wall_contacts:
             break
     angular_velocity(part.quat, part.angmom, part.inertia, part.omega)
@@ -104,8 +104,7 @@ def simulate(phi0_deg: float, variant: str = "restitution", dt: float = 1e-6,
 
 
 def _overlap(scene: Scene) -> float:
-    from polysq_cli.kernels.geom_wall import plane_contact
-
+    """Current overlap of the body with the plane z = 0 (m)."""
     o = scene.origin[0]
     R = tuple(scene.rot[0])
     sh = scene.shapes
