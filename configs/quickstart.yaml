@@ -1,6 +1,6 @@
 # Quick start: 300 pebble-shaped poly-superquadrics (d_eq = 5 mm, paper §5) packed into a
 # scaled-down container and discharged through a 60-degree hopper with a 20 x 20 mm orifice.
-# About two minutes on 2 cores. Units are SI throughout (m, kg, s, Pa); angles are in degrees.
+# About three minutes on 2 cores. Units are SI throughout (m, kg, s, Pa); angles are in degrees.
 name: quickstart
 description: 300 pebbles, hopper base angle 60 deg, orifice 20 x 20 mm
 seed: 1
