@@ -298,11 +298,15 @@ def run(
         task = bar.add_task("starting", total=None, info="")
         state = {"t0": time.perf_counter(), "step0": 0}
 
-        def progress(scene, counters, text):
+        def progress(scene, counters, text, fraction):
+            if state.get("stage") != counters.start_step:
+                state.update(stage=counters.start_step, t0=time.perf_counter(),
+                             step0=scene.step)
             elapsed = time.perf_counter() - state["t0"]
-            rate = (scene.step - counters.start_step) / elapsed if elapsed > 0 else 0.0
+            rate = (scene.step - state["step0"]) / elapsed if elapsed > 0 else 0.0
+            eta = elapsed * (1.0 - fraction) / fraction if fraction > 0 else float("nan")
             bar.update(task, description=f"t = {scene.time:.4f} s",
-                       info=f"{text}, {rate:,.0f} steps/s")
+                       info=f"{text}, {rate:,.0f} steps/s, ETA <= {eta:,.0f} s")
 
         try:
             results = run_case(loaded, force=force, progress=progress, log=log)

@@ -78,6 +78,7 @@ class StageResult:
     sim_time: float
     wall_time: float
     summary: dict | None = None
+    solver: dict | None = None
 
 
 @contextlib.contextmanager
@@ -160,7 +161,9 @@ def _run_locked(case: Case, folder: Path, force: bool, progress, log) -> list[St
         results.append(res)
         previous_final = (sdir / "final.h5", h, stage.name)
         manifest["stages"].append(dict(name=stage.name, kind=stage.kind, finished=res.finished,
-                                       steps=res.steps, wall_time_s=res.wall_time))
+                                       steps=res.steps, sim_time_s=res.sim_time,
+                                       wall_time_s=res.wall_time, resumed=res.resumed,
+                                       **res.solver))
         # Everything downstream must rerun once this stage has run again.
         force = True
     manifest["finished"] = time.strftime("%Y-%m-%dT%H:%M:%S%z")
@@ -241,14 +244,18 @@ def _run_stage(case, scene, stage, sdir: Path, h: str, previous_final, force, pr
         write_atomic(sdir / "summary.json", json.dumps(summary, indent=2))
     done = dict(stage_hash=h, finished=counters.finished, steps=scene.step - counters.start_step,
                 sim_time_s=(scene.step - counters.start_step) * scene.dt, wall_time_s=wall,
-                newton_failures=counters.newton_failures, summary=summary)
+                newton_failures=counters.newton_failures,
+                newton_iterations=counters.newton_iterations, summary=summary)
     write_atomic(sdir / "done.json", json.dumps(done, indent=2))
     (sdir / "checkpoint.h5").unlink(missing_ok=True)
     (sdir / "checkpoint.h5.prev").unlink(missing_ok=True)
     _log(log, f"{stage.name}: {counters.finished} after {done['sim_time_s']:.4g} s simulated, "
               f"{wall:.1f} s wall")
+    solver = dict(newton_failures=counters.newton_failures,
+                  newton_iterations=counters.newton_iterations,
+                  neighbour_rebuilds=scene.contacts.rebuilds, dt_s=scene.dt)
     return StageResult(stage.name, stage.kind, counters.finished, False, resumed, done["steps"],
-                       done["sim_time_s"], wall, summary)
+                       done["sim_time_s"], wall, summary, solver)
 
 
 def _read_records(path: Path) -> list[dict]:

@@ -93,9 +93,12 @@ def _frame(scene: Scene, writers: StageWriters) -> None:
         writers.frames.append(scene.time, p.pos, p.quat, p.vel, p.omega, p.status)
 
 
-def _progress(scene: Scene, counters: Counters, writers: StageWriters, text: str) -> None:
+def _progress(scene: Scene, counters: Counters, writers: StageWriters, text: str,
+              done_fraction: float) -> None:
+    """Report to the progress display; ``done_fraction`` bounds how far the stage has got (the
+    packing may settle before its time limit, so its estimate is an upper bound)."""
     if writers.progress is not None:
-        writers.progress(scene, counters, text)
+        writers.progress(scene, counters, text, min(max(done_fraction, 0.0), 1.0))
 
 
 def _output_event(kind: str, scene: Scene, counters: Counters, writers: StageWriters) -> None:
@@ -166,7 +169,8 @@ def run_packing(scene: Scene, stage, box: Box, rng: np.random.Generator, counter
             elif not calm:
                 counters.quiet_since_step = -1
             _progress(scene, counters, writers, f"{row['n_active']} inserted, KE/particle "
-                                                f"{row['kinetic_energy_j'] / n:.2e} J")
+                                                f"{row['kinetic_energy_j'] / n:.2e} J",
+                      (scene.step - counters.start_step) / (max_steps - counters.start_step))
         else:
             _output_event(kind, scene, counters, writers)
 
@@ -252,8 +256,10 @@ def run_discharge(scene: Scene, stage, z_cut: float, counters: Counters, writers
             row = _series_row(scene, counters, stats)
             if writers.series is not None:
                 writers.series.append(row)
-            _progress(scene, counters, writers, f"{row['n_discharged']} discharged, "
-                                                f"{counters.discharged_mass / counters.bed_mass:.1%}")
+            frac = counters.discharged_mass / counters.bed_mass
+            _progress(scene, counters, writers, f"{row['n_discharged']} discharged, {frac:.1%}",
+                      max(frac / stop.discharged_fraction,
+                          (scene.step - counters.start_step) / (max_steps - counters.start_step)))
         else:
             _output_event(kind, scene, counters, writers)
 
