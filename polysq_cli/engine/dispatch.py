@@ -28,5 +28,4 @@ def pair_class(shape_class: np.ndarray, shape_id: np.ndarray, pair_i: np.ndarray
 
 def describe() -> dict[str, str]:
     """The dispatch table in words, for the manifest."""
-    return {SHAPE_CLASS_NAMES[c]: fn.__name__ if hasattr(fn, "__name__") else str(fn)
-            for c, fn in PAIR_GEOMETRY.items()}
+    return {SHAPE_CLASS_NAMES[c]: fn.__name__ for c, fn in PAIR_GEOMETRY.items()}

@@ -34,7 +34,6 @@ class StepStats:
     newton_failures: int = 0
     newton_iterations: int = 0
     sliding: int = 0
-    rebuilt: bool = False
     max_overlap_ratio: float = 0.0  # largest overlap / r_eq of the lighter body
 
 
@@ -70,7 +69,6 @@ def compute_forces(scene: Scene) -> StepStats:
     if c.origin_at_build is None or c.origin_at_build.shape[0] != n or needs_rebuild(
             scene.origin, c.origin_at_build, active, c.active_at_build, scene.skin):
         _rebuild(scene, scene.origin, active)
-        stats.rebuilt = True
     _particle_pairs(scene, active, stats)
     if scene.planes.point.shape[0]:
         _plane_contacts(scene, active, stats)

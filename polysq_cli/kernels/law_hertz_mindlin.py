@@ -220,6 +220,13 @@ def _params(pair_params, a, b):
 
 
 @jit
+def _store_spring(k, hist, s):
+    hist[k, H_SHEAR_X] = s[0]
+    hist[k, H_SHEAR_Y] = s[1]
+    hist[k, H_SHEAR_Z] = s[2]
+
+
+@jit
 def _clear_row(k, hist, out0, out1, out2):
     hist[k, H_SHEAR_X] = 0.0
     hist[k, H_SHEAR_Y] = 0.0
@@ -301,9 +308,7 @@ def law_hertz_mindlin(rows, pair_i, pair_j, touch, overlap, normal, point, pos, 
             (hist[k, H_SHEAR_X], hist[k, H_SHEAR_Y], hist[k, H_SHEAR_Z]), dt, tension)
         if sliding:
             n_sliding += 1
-        hist[k, H_SHEAR_X] = s[0]
-        hist[k, H_SHEAR_Y] = s[1]
-        hist[k, H_SHEAR_Z] = s[2]
+        _store_spring(k, hist, s)
         force[k, 0] = f[0]
         force[k, 1] = f[1]
         force[k, 2] = f[2]
@@ -378,9 +383,7 @@ def law_hertz_mindlin_wall(rows, wall_p, wall_w, touch, overlap, normal, point, 
             (hist[k, H_SHEAR_X], hist[k, H_SHEAR_Y], hist[k, H_SHEAR_Z]), dt, tension)
         if sliding:
             n_sliding += 1
-        hist[k, H_SHEAR_X] = s[0]
-        hist[k, H_SHEAR_Y] = s[1]
-        hist[k, H_SHEAR_Z] = s[2]
+        _store_spring(k, hist, s)
         force[k, 0] = f[0]
         force[k, 1] = f[1]
         force[k, 2] = f[2]

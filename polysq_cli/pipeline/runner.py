@@ -31,6 +31,7 @@ import numpy as np
 from polysq_cli import __version__
 from polysq_cli.config.load import config_hash, resolved, resolved_yaml, run_folder_name
 from polysq_cli.config.schema import Case, DischargeStage, PackingStage
+from polysq_cli.engine.dispatch import describe as describe_dispatch
 from polysq_cli.engine.scene import Scene, scene_from_case
 from polysq_cli.geometry.mesh import orifice_z
 from polysq_cli.io.checkpoint import latest_checkpoint, load_checkpoint, save_checkpoint
@@ -137,7 +138,8 @@ def _run_locked(case: Case, folder: Path, force: bool, progress, log) -> list[St
     manifest_path = folder / "manifest.json"
     manifest = dict(polysq=__version__, python=platform.python_version(),
                     numpy=np.__version__, config_hash=config_hash(case),
-                    started=time.strftime("%Y-%m-%dT%H:%M:%S%z"), stages=[])
+                    started=time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+                    pair_geometry=describe_dispatch(), stages=[])
     hashes = stage_hashes(case)
     scene = scene_from_case(case)
     results = []

@@ -93,6 +93,12 @@ def _frame(scene: Scene, writers: StageWriters) -> None:
         writers.frames.append(scene.time, p.pos, p.quat, p.vel, p.omega, p.status)
 
 
+def _output_periods(output, dt: float) -> dict:
+    """Step periods of the events every stage has: series rows, frames, checkpoints."""
+    return dict(series=every(output.series_interval, dt), frame=every(output.frame_interval, dt),
+                checkpoint=every(output.checkpoint_interval, dt))
+
+
 def _progress(scene: Scene, counters: Counters, writers: StageWriters, text: str,
               done_fraction: float) -> None:
     """Report to the progress display; ``done_fraction`` bounds how far the stage has got (the
@@ -132,6 +138,8 @@ def _run_loop(scene: Scene, counters: Counters, writers: StageWriters, periods: 
             if scene.step % k == 0:
                 on_event(kind, stats)
         if done(scene, counters):
+            if scene.step % periods["frame"]:
+                _frame(scene, writers)  # the last frame is the final state
             return
 
 
@@ -144,9 +152,7 @@ def run_packing(scene: Scene, stage, box: Box, rng: np.random.Generator, counter
     """
     dt = scene.dt
     stop = stage.stop
-    periods = dict(insert=every(stage.insertion.interval, dt), series=every(output.series_interval, dt),
-                   frame=every(output.frame_interval, dt),
-                   checkpoint=every(output.checkpoint_interval, dt))
+    periods = dict(insert=every(stage.insertion.interval, dt), **_output_periods(output, dt))
     settle_steps = every(stop.settle_time, dt)
     max_steps = counters.start_step + every(stop.max_time, dt)
     if scene.step == counters.start_step and not (scene.particles.status == ACTIVE).any():
@@ -182,8 +188,6 @@ def run_packing(scene: Scene, stage, box: Box, rng: np.random.Generator, counter
         return bool(c.finished)
 
     _run_loop(scene, counters, writers, periods, on_event, done)
-    if scene.step % periods["frame"]:
-        _frame(scene, writers)  # the last frame is the final state
     return counters
 
 
@@ -230,9 +234,7 @@ def run_discharge(scene: Scene, stage, z_cut: float, counters: Counters, writers
         writers.records.append(rec)
         if writers.discharge is not None:
             writers.discharge.append(rec)
-    periods = dict(record=every(stage.record_interval, dt), series=every(output.series_interval, dt),
-                   frame=every(output.frame_interval, dt),
-                   checkpoint=every(output.checkpoint_interval, dt))
+    periods = dict(record=every(stage.record_interval, dt), **_output_periods(output, dt))
     jam_steps = every(stop.jam_time, dt)
     max_steps = counters.start_step + every(stop.max_time, dt)
 
@@ -273,6 +275,4 @@ def run_discharge(scene: Scene, stage, z_cut: float, counters: Counters, writers
         return bool(c.finished)
 
     _run_loop(scene, counters, writers, periods, on_event, done)
-    if scene.step % periods["frame"]:
-        _frame(scene, writers)  # the last frame is the final state
     return counters

@@ -94,11 +94,6 @@ class MassProperties:
     bounding_radius: float
     d_eq: float
 
-    @property
-    def bounding_radius_about_centroid(self) -> float:
-        """An upper bound on the radius about G: R_O + |x_c| (exact only for symmetric bodies)."""
-        return self.bounding_radius + float(np.linalg.norm(self.centroid))
-
 
 def principal_frame(inertia: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Principal moments and a proper rotation V_P with inertia = V_P diag(moments) V_P^T.

@@ -177,9 +177,3 @@ class Shape:
         """The paper's background-grid estimate; ``refine`` divides the paper's cell edge."""
         return _mass.grid_mass_properties(self.semi_axes, self.n1, self.n2, density,
                                           self.bounding_radius, refine=refine)
-
-    def describe(self) -> str:
-        """One-line human summary of the parameters (mm)."""
-        mm = [f"{r * 1e3:.4g}" for r in self.semi_axes]
-        return (f"rx=({mm[0]}, {mm[1]}) ry=({mm[2]}, {mm[3]}) rz=({mm[4]}, {mm[5]}) mm, "
-                f"n1={self.n1:g}, n2={self.n2:g}")
