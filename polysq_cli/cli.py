@@ -38,7 +38,6 @@ app = typer.Typer(
 )
 
 EXIT_BAD_INPUT = 2
-EXIT_NOT_IMPLEMENTED = 1
 
 
 def _console() -> Console:
@@ -64,11 +63,6 @@ def _load(case_path: Path):
         _fail(exc.lines)
     _warn(warnings)
     return case
-
-
-def _not_implemented(what: str, issue: str) -> None:
-    typer.echo(f"polysq {what}: not implemented yet ({issue}).", err=True)
-    raise typer.Exit(EXIT_NOT_IMPLEMENTED)
 
 
 def _vec(values, scale: float = 1.0, fmt: str = "{:.4g}") -> str:
@@ -97,16 +91,29 @@ SHAPE_COLUMNS = ["species", "class", "count", "d_eq [mm]", "rx+, rx-, ry+, ry-, 
 
 @app.command()
 def validate(
-    cases: list[Path] = typer.Argument(..., help="One or more case files (YAML).",
+    cases: list[Path] = typer.Argument(..., help="One or more case or sweep files (YAML).",
                                        metavar="CASE.yaml..."),
 ) -> None:
     """Load and check case files; print each case's shapes with their exact mass properties.
 
+    A sweep file (one with a `base:` key) is expanded and every case in it checked.
     Exit code 0 when every file is valid, 2 (with one line per problem) otherwise.
     """
+    from polysq_cli.sweep.expand import is_sweep_file, load_sweep
+
     console = _console()
     problems: list[str] = []
     for case_path in cases:
+        if is_sweep_file(case_path):
+            try:
+                plan = load_sweep(case_path)
+            except CaseError as exc:
+                problems += exc.lines
+                continue
+            _warn(plan.warnings)
+            console.print(escape(f"{case_path}: sweep '{plan.sweep.name}', {len(plan.cases)} "
+                                 f"cases over {', '.join(plan.parameters)} -> {plan.folder}"))
+            continue
         try:
             case, warnings = load_case(case_path)
         except CaseError as exc:
@@ -327,21 +334,147 @@ def run(
         console.print(table)
 
 
+def _param_text(value) -> str:
+    if isinstance(value, dict) and len(value) == 1:
+        (k, v), = value.items()
+        return f"{k}={_param_text(v)}" if k != "preset" else str(v)
+    if isinstance(value, (dict, list)):
+        return json.dumps(value, separators=(",", ":"))
+    return str(value)
+
+
+def _sweep_table(state, title: str, limit: int | None = None) -> Table:
+    counts = state.counts()
+    caption = ", ".join(f"{n} {k}" for k, n in counts.items())
+    table = Table(title=escape(title), caption=escape(caption))
+    for col in ["case"] + state.plan.parameters + ["status", "wall [s]", "Q* [kg/s]"]:
+        table.add_column(escape(col), justify="left" if col == "case" else "right")
+    rows = state.cases
+    if limit is not None and len(rows) > limit:
+        # Keep what changes in view: the running cases first, then the rest in order.
+        rows = sorted(rows, key=lambda c: c.status != "running")[:limit]
+    for c in rows:
+        q = (c.summary or {}).get("q_star_kg_s")
+        status = c.status + (" (earlier)" if c.skipped else "")
+        if c.status == "failed":
+            status = "[red]failed[/red]"
+        table.add_row(escape(c.case.name),
+                      *[escape(_param_text(c.case.params.get(p, "-")))
+                        for p in state.plan.parameters],
+                      status, "" if c.wall_time_s is None else f"{c.wall_time_s:.1f}",
+                      "" if q is None else f"{q:.5g}")
+    return table
+
+
 @app.command()
 def sweep(
     sweep_file: Path = typer.Argument(..., help="Sweep file (YAML): a base case plus a grid.",
                                       metavar="SWEEP.yaml"),
+    jobs: Optional[int] = typer.Option(None, "--jobs", "-j", min=1,
+                                       help="Cases run at once (default: one per core)."),
+    threads: Optional[int] = typer.Option(None, "--threads", min=1,
+                                          help="Numba threads per case (default: cores / jobs; "
+                                               "1 on a cluster)."),
+    scheduler: Optional[str] = typer.Option(
+        None, "--scheduler", metavar="ADDRESS",
+        help="Run on this dask.distributed scheduler (e.g. tcp://host:8786) instead of locally."),
+    dry_run: bool = typer.Option(False, "--dry-run", help="List the cases and exit."),
+    quiet: bool = typer.Option(False, "--quiet", help="No live overview (for scripts)."),
 ) -> None:
-    """Run a grid of cases (hopper angle x blockiness x shape) with the `run` pipeline."""
-    _not_implemented("sweep", "lands with issue 6")
+    """Run a grid of cases (hopper angle x blockiness x shape) with the `run` pipeline.
+
+    Runs go to OUTPUT.DIRECTORY/<sweep name>/ (default runs/sweeps/), with sweep.json listing
+    every case and its state. Finished cases are skipped, interrupted ones resume; a failing
+    case is reported and does not stop the others (exit code 1 if any failed).
+    """
+    from rich.live import Live
+
+    from polysq_cli.sweep.executors import (available_cores, log_path, prepare, run_dask,
+                                            run_local, threads_per_case)
+    from polysq_cli.sweep.expand import load_sweep
+
+    try:
+        plan = load_sweep(sweep_file)
+    except CaseError as exc:
+        _fail(exc.lines)
+    _warn(plan.warnings)
+    console = _console()
+    try:
+        state = prepare(plan) if not dry_run else None
+    except OSError as exc:
+        _fail([f"output.directory: cannot write {plan.folder}: {exc.strerror}"])
+    if dry_run:
+        from polysq_cli.sweep.executors import CaseState, SweepState
+
+        console.print(_sweep_table(SweepState(plan, [CaseState(c) for c in plan.cases]),
+                                   f"{plan.sweep.name}: {len(plan.cases)} cases -> {plan.folder}"))
+        return
+    pending = sum(c.status != "done" for c in state.cases)
+    cores = available_cores()
+    n_jobs = jobs or max(1, min(cores, pending))
+    n_threads = threads or (1 if scheduler else threads_per_case(n_jobs, cores))
+    title = (f"{plan.sweep.name}: {len(plan.cases)} cases, {n_jobs if not scheduler else 'dask'}"
+             f" x {n_threads} thread(s) -> {plan.folder}")
+    live = Live(_sweep_table(state, title, 30), console=console, refresh_per_second=2)
+    with contextlib.nullcontext() if quiet else live:
+        def on_change(st):
+            if not quiet:
+                live.update(_sweep_table(st, title, 30))
+
+        try:
+            if scheduler:
+                try:
+                    run_dask(state, scheduler, n_threads, on_change)
+                except OSError as exc:
+                    _fail([f"--scheduler {scheduler}: cannot reach the scheduler ({exc}); "
+                           "start one with `dask scheduler` (see the README)"])
+            else:
+                run_local(state, n_jobs, n_threads, on_change)
+        except KeyboardInterrupt:
+            typer.echo(f"interrupted; rerun `polysq sweep {sweep_file}` to finish the "
+                       "remaining cases", err=True)
+            raise typer.Exit(130)
+    failed = [c for c in state.cases if c.status == "failed"]
+    for c in failed:
+        typer.echo(f"{c.case.name}: failed: {c.error} (log: {log_path(plan, c.case)})", err=True)
+    if failed:
+        raise typer.Exit(1)
 
 
 @app.command()
 def report(
-    path: Path = typer.Argument(..., help="A sweep folder or run folders.", metavar="PATH"),
+    path: Path = typer.Argument(..., help="A sweep folder, a run folder, or a folder of run "
+                                          "folders.", metavar="PATH"),
+    output: Optional[Path] = typer.Option(None, "--output", "-o",
+                                          help="Folder for the table and figures "
+                                               "(default PATH/report)."),
+    quiet: bool = typer.Option(False, "--quiet", help="Do not print the table."),
 ) -> None:
-    """Flow-rate tables (Q*, fit window, R^2) and plots of discharged mass against time."""
-    _not_implemented("report", "lands with issue 6")
+    """Flow-rate table (Q*, fit window, R^2, jammed, swept parameters) and figures.
+
+    Writes flow_rates.csv and PNG + SVG figures: discharged mass against time (paper Fig. 12),
+    Q* against hopper angle (Fig. 14), against blockiness (Fig. 16) and by shape (Fig. 18),
+    each when its parameter varies. Reads only what runs wrote; unfinished cases are listed.
+    """
+    from polysq_cli.report import ReportError
+    from polysq_cli.report.writer import table_rows, write_report
+
+    try:
+        result = write_report(path, output)
+    except ReportError as exc:
+        _fail([str(exc)])
+    if quiet:
+        return
+    headings, rows = table_rows(result.table, result.parameters)
+    table = Table(title=escape(f"{path}: {len(rows)} case(s)"))
+    for col in headings:
+        table.add_column(escape(col), justify="left" if col in ("case", "note") else "right")
+    for row in rows:
+        table.add_row(*map(escape, row))
+    console = _console()
+    console.print(table)
+    for f in result.files:
+        console.print(escape(f"wrote {f}"))
 
 
 verify_app = typer.Typer(help="Validation cases of the paper, run with the simulator's engine.",

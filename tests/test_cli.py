@@ -19,7 +19,7 @@ def test_validate_prints_every_shipped_case():
     result = runner.invoke(app, ["validate", *paths])
     assert result.exit_code == 0, result.output
     for name in ("quickstart", "paper-sphere-theta30", "paper-pebble-theta60",
-                 "paper-cube-theta30"):
+                 "paper-cube-theta30", "sweep 'paper-hopper-angle', 15 cases"):
         assert name in result.output
     assert "Rayleigh" in result.output and "mass [kg]" in result.output
 
@@ -57,13 +57,6 @@ def test_every_command_has_meaningful_help(command):
     result = runner.invoke(app, [command, "--help"])
     assert result.exit_code == 0
     assert len(result.output.split()) > 15
-
-
-@pytest.mark.parametrize("command", ["sweep", "report"])
-def test_unimplemented_commands_say_so_and_exit_1(command, tmp_path):
-    result = runner.invoke(app, [command, str(tmp_path)])
-    assert result.exit_code == 1
-    assert "not implemented" in result.output
 
 
 def test_console_script_entry_point_runs():

@@ -246,8 +246,11 @@ def problem_lines(source: str, problems: list[Problem],
     return out
 
 
-def parse_case(text: str, source: str = "<case>") -> tuple[Case, list[str]]:
-    """Validate YAML text; return the case and warning lines, or raise ``CaseError``."""
+def read_document(text: str, source: str, what: str = "case", keys=None
+                  ) -> tuple[dict, dict[tuple, int]]:
+    """Parse a YAML mapping; return the data and its path -> line map, or raise ``CaseError``.
+
+    ``what`` names the document in messages ("case", "sweep"), ``keys`` its allowed top keys."""
     try:
         node = yaml.compose(text, Loader=_Loader)
         data = load_yaml(text)
@@ -255,29 +258,60 @@ def parse_case(text: str, source: str = "<case>") -> tuple[Case, list[str]]:
         mark = exc.problem_mark or exc.context_mark
         where = f"{source}:{mark.line + 1}:{mark.column + 1}" if mark else source
         problem = (exc.problem or str(exc)).strip()
-        what = "YAML error" if isinstance(exc, yaml.constructor.ConstructorError) \
+        kind = "YAML error" if isinstance(exc, yaml.constructor.ConstructorError) \
             else "YAML syntax error"
-        raise CaseError([f"{where}: {what}: {problem}"]) from None
+        raise CaseError([f"{where}: {kind}: {problem}"]) from None
     except yaml.YAMLError as exc:
         raise CaseError([f"{source}: YAML error: {str(exc).splitlines()[0]}"]) from None
     except RecursionError:
         raise CaseError([f"{source}: YAML error: nested too deeply"]) from None
     if not isinstance(data, dict):
         kind = "empty" if data is None else f"a {type(data).__name__}"
-        raise CaseError([f"{source}: the case file is {kind}; it must be a mapping with keys "
-                         f"{', '.join(Case.model_fields)}"])
+        keys = Case.model_fields if keys is None else keys
+        raise CaseError([f"{source}: the {what} file is {kind}; it must be a mapping with keys "
+                         f"{', '.join(keys)}"])
     line_of = _line_map(node)
     bad_keys = list(_non_text_keys(data))
     if bad_keys:
         raise CaseError(problem_lines(source, bad_keys, line_of))
+    return data, line_of
+
+
+def case_problems(data: dict) -> tuple[Case | None, list[Problem], list[Problem]]:
+    """Validate case data: (case or None, errors, warnings), each problem with its YAML path."""
     try:
         case = validate_data(Case, data)
     except ValidationError as exc:
-        raise CaseError(problem_lines(source, validation_problems(exc), line_of)) from None
+        return None, validation_problems(exc), []
     errors, warnings = check_case(case)
+    return (None if errors else case), errors, warnings
+
+
+def parse_case(text: str, source: str = "<case>") -> tuple[Case, list[str]]:
+    """Validate YAML text; return the case and warning lines, or raise ``CaseError``."""
+    data, line_of = read_document(text, source)
+    case, errors, warnings = case_problems(data)
     if errors:
         raise CaseError(problem_lines(source, errors, line_of))
     return case, problem_lines(source, warnings, line_of)
+
+
+def read_text(path: str | Path, what: str = "case") -> str:
+    """A UTF-8 text file, or ``CaseError`` saying why it cannot be read."""
+    path = Path(path)
+    try:
+        raw = path.read_bytes()
+    except FileNotFoundError:
+        raise CaseError([f"{path}: file not found"]) from None
+    except IsADirectoryError:
+        raise CaseError([f"{path}: is a directory; give a {what} file (.yaml)"]) from None
+    except OSError as exc:
+        raise CaseError([f"{path}: cannot read: {exc.strerror}"]) from None
+    try:
+        return raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise CaseError([f"{path}: not UTF-8 text (byte {exc.start}); save the {what} as UTF-8 "
+                         "YAML"]) from None
 
 
 def validate_data(model: type[BaseModel], data: Any):
@@ -288,21 +322,7 @@ def validate_data(model: type[BaseModel], data: Any):
 
 def load_case(path: str | Path) -> tuple[Case, list[str]]:
     """Read and validate a case file; return the case and warning lines."""
-    path = Path(path)
-    try:
-        raw = path.read_bytes()
-    except FileNotFoundError:
-        raise CaseError([f"{path}: file not found"]) from None
-    except IsADirectoryError:
-        raise CaseError([f"{path}: is a directory; give a case file (.yaml)"]) from None
-    except OSError as exc:
-        raise CaseError([f"{path}: cannot read: {exc.strerror}"]) from None
-    try:
-        text = raw.decode("utf-8")
-    except UnicodeDecodeError as exc:
-        raise CaseError([f"{path}: not UTF-8 text (byte {exc.start}); save the case as UTF-8 "
-                         "YAML"]) from None
-    return parse_case(text, str(path))
+    return parse_case(read_text(path), str(path))
 
 
 # -- resolved config and hashing ----------------------------------------------------------------

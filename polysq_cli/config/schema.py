@@ -239,3 +239,45 @@ class Case(Strict):
     time_step: TimeStep = TimeStep(rayleigh_fraction=0.15)
     stages: list[Stage] = Field(min_length=1)
     output: Output = Output()
+
+
+# -- sweep files ---------------------------------------------------------------------------------
+#: A dotted path into a case file: ``geometry.hopper.base_angle_deg``, ``species.0.shape`` (or
+#: ``species[0].shape``); integers index lists.
+DottedPath = Annotated[str, Field(pattern=r"^[A-Za-z_][A-Za-z0-9_]*((\.[A-Za-z_][A-Za-z0-9_]*)"
+                                          r"|(\.[0-9]+)|(\[[0-9]+\]))*$")]
+CaseName = Annotated[str, Field(min_length=1, max_length=80, pattern=r"^[A-Za-z0-9_.-]+$")]
+
+
+class SweepCase(Strict):
+    """One extra case of a sweep, beside the grid: the base case with these overrides."""
+
+    name: CaseName | None = Field(None, description="case name; default: <sweep name>-<number>")
+    set: dict[DottedPath, object] = Field(description="overrides by dotted path, e.g. "
+                                                      "geometry.hopper.base_angle_deg: 45")
+
+
+class SweepOutput(Strict):
+    directory: str = Field("runs/sweeps", description="parent folder of sweep folders; the "
+                                                      "sweep's run folders go in <directory>/<name>/")
+
+
+class Sweep(Strict):
+    """A parameter study: a base case, overrides for every case, a grid expanded to its
+    Cartesian product (first key varies slowest) and an optional list of extra cases."""
+
+    name: CaseName
+    description: str = ""
+    base: str = Field(min_length=1, description="base case file, relative to the sweep file")
+    set: dict[DottedPath, object] = Field(
+        {}, description="overrides applied to every case before the grid's (e.g. a smaller count)")
+    grid: dict[DottedPath, Annotated[list[object], Field(min_length=1)]] = Field(
+        {}, description="values per dotted path; every combination is a case")
+    cases: list[SweepCase] = Field([], description="extra cases run after the grid's")
+    output: SweepOutput = SweepOutput()
+
+    @model_validator(mode="after")
+    def _some_cases(self):
+        if not self.grid and not self.cases:
+            raise ValueError("a sweep needs a grid (dotted path: [values]) or a list of cases")
+        return self

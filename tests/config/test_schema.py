@@ -11,7 +11,7 @@ from polysq_cli.config.load import resolved_yaml, run_folder_name
 from polysq_cli.config.schema import Material
 
 ROOT = Path(__file__).resolve().parents[2]
-CONFIGS = sorted((ROOT / "configs").rglob("*.yaml"))
+CONFIGS = sorted(p for p in (ROOT / "configs").rglob("*.yaml") if p.parent.name != "sweeps")
 MINIMAL = """
 name: tiny
 materials: {glass: {}}
