@@ -1,7 +1,7 @@
 """The ``polysq`` command line (typer): parse arguments, print errors, call the library.
 
-Bad input is answered with one line per problem on stderr and exit code 2; commands that are not
-implemented yet say so and exit 1.
+Bad input is answered with one line per problem on stderr and exit code 2; a sweep with a failed
+case exits with 1.
 """
 
 from __future__ import annotations
@@ -475,6 +475,61 @@ def report(
     console.print(table)
     for f in result.files:
         console.print(escape(f"wrote {f}"))
+
+
+@app.command()
+def render(
+    run_folder: Path = typer.Argument(..., help="A run folder (runs/<case>-<hash8>).",
+                                      metavar="RUN"),
+    stage: str = typer.Option("packing", "--stage", help="packing, discharge, or a stage "
+                                                         "folder name (01_packing)."),
+    at_time: Optional[float] = typer.Option(None, "--time", help="Simulated time in s (the "
+                                            "nearest frame); default: the last frame."),
+    output: Optional[Path] = typer.Option(None, "--output", "-o", help="PNG file or folder "
+                                          "(default RUN/pictures/)."),
+    view: str = typer.Option("side", "--view", help="side or iso."),
+    resolution: int = typer.Option(4, "--resolution", min=1, max=32,
+                                   help="Mesh cells per octant edge of each particle."),
+    width: int = typer.Option(1200, "--width", min=100, max=10000, help="Image width, px."),
+) -> None:
+    """PNG of the bed: every particle as its real tessellated shape, coloured by height."""
+    from polysq_cli.report import ReportError
+    from polysq_cli.report.render import render_run
+
+    try:
+        path = render_run(run_folder, stage, at_time, output, view=view, resolution=resolution,
+                          width_px=width)
+    except ReportError as exc:
+        _fail([str(exc)])
+    typer.echo(f"wrote {path}")
+
+
+@app.command()
+def export(
+    run_folder: Path = typer.Argument(..., help="A run folder (runs/<case>-<hash8>).",
+                                      metavar="RUN"),
+    fmt: str = typer.Option(..., "--format", help="vtk: one .vtp per frame plus a .pvd "
+                                                  "series that ParaView opens."),
+    stage: Optional[str] = typer.Option(None, "--stage", help="One stage (default: all, on "
+                                        "one time line)."),
+    every: int = typer.Option(1, "--every", min=1, help="Export every k-th frame (the last "
+                                                        "is always included)."),
+    output: Optional[Path] = typer.Option(None, "--output", "-o",
+                                          help="Folder (default RUN/vtk/)."),
+    resolution: int = typer.Option(3, "--resolution", min=1, max=32,
+                                   help="Mesh cells per octant edge of each particle."),
+) -> None:
+    """Tessellated particle surfaces per frame for ParaView (and the walls)."""
+    from polysq_cli.report import ReportError
+    from polysq_cli.report.export_vtk import export_vtk
+
+    if fmt != "vtk":
+        _fail([f"--format = {fmt!r}: the supported format is vtk"])
+    try:
+        files = export_vtk(run_folder, output, stage=stage, every=every, resolution=resolution)
+    except ReportError as exc:
+        _fail([str(exc)])
+    typer.echo(f"wrote {len(files)} files; open {files[-1]} in ParaView")
 
 
 verify_app = typer.Typer(help="Validation cases of the paper, run with the simulator's engine.",
