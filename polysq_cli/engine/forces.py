@@ -37,6 +37,18 @@ class StepStats:
     max_overlap_ratio: float = 0.0  # largest overlap / r_eq of the lighter body
 
 
+def _work(scene: Scene, name: str, shape: tuple, dtype=np.float64) -> np.ndarray:
+    """A work array of ``shape`` kept on the scene between steps: reallocated (with room to
+    grow by half) only when a larger one is needed, so a step allocates nothing in the common
+    case. Contents are whatever the last step left; callers write what they read."""
+    buf = scene.scratch.get(name)
+    if buf is None or buf.shape[0] < shape[0] or buf.shape[1:] != shape[1:] or \
+            buf.dtype != dtype:
+        buf = np.empty((max(shape[0], int(1.5 * shape[0]) + 16),) + shape[1:], dtype)
+        scene.scratch[name] = buf
+    return buf[:shape[0]]
+
+
 def _rebuild(scene: Scene, origin: np.ndarray, active: np.ndarray) -> None:
     c = scene.contacts
     p = scene.particles
@@ -46,6 +58,9 @@ def _rebuild(scene: Scene, origin: np.ndarray, active: np.ndarray) -> None:
     carry_history(c.pair_i, c.pair_j, c.hist, new_i, new_j, new_hist)
     c.pair_i, c.pair_j, c.hist = new_i, new_j, new_hist
     c.pair_class = pair_class(scene.shapes.shape_class, p.shape_id, new_i, new_j)
+    # Rows of each pair class, fixed until the next rebuild.
+    scene.scratch["class_rows"] = {klass: rows for klass in PAIR_GEOMETRY
+                                   if (rows := np.flatnonzero(c.pair_class == klass)).size}
     c.origin_at_build = origin.copy()
     c.active_at_build = active.copy()
     c.rebuilds += 1
@@ -83,30 +98,38 @@ def _particle_pairs(scene: Scene, active: np.ndarray, stats: StepStats) -> None:
     m = c.pair_i.size
     if m == 0:
         return
-    live = active[c.pair_i] & active[c.pair_j]
-    touch = np.zeros(m, bool)
-    overlap = np.zeros(m)
-    normal = np.zeros((m, 3))
-    point = np.zeros((m, 3))
-    status = np.full(m, ST_SEPARATED, np.int64)
-    iters = np.zeros(m, np.int64)
+    if "class_rows" not in scene.scratch:  # restored from a checkpoint: no rebuild yet
+        scene.scratch["class_rows"] = {klass: rows for klass in PAIR_GEOMETRY
+                                       if (rows := np.flatnonzero(c.pair_class == klass)).size}
+    everyone = bool(active.all())
+    live = None if everyone else active[c.pair_i] & active[c.pair_j]
+    touch = _work(scene, "touch", (m,), np.bool_)
+    overlap = _work(scene, "overlap", (m,))
+    normal = _work(scene, "normal", (m, 3))
+    point = _work(scene, "point", (m, 3))
+    status = _work(scene, "status", (m,), np.int64)
+    iters = _work(scene, "iters", (m,), np.int64)
+    touch[:] = False
+    iters[:] = 0
+    status[:] = ST_SEPARATED
     sh = scene.shapes
-    for klass, kernel in PAIR_GEOMETRY.items():
-        rows = np.flatnonzero(live & (c.pair_class == klass))
-        if rows.size == 0:
-            continue
-        stats.newton_failures += kernel(
+    for klass, rows in scene.scratch["class_rows"].items():
+        if live is not None:
+            rows = rows[live[rows]]
+            if rows.size == 0:
+                continue
+        stats.newton_failures += PAIR_GEOMETRY[klass](
             rows, c.pair_i, c.pair_j, scene.origin, scene.rot, p.shape_id, sh.semi_axes,
             sh.blockiness, sh.r_bound, c.hist, scene.newton_tol, scene.newton_max_iter, touch,
             overlap, normal, point, status, iters)
     stats.newton_iterations += int(iters.sum())
     # Non-converged rows carry no force (counted above); stale rows of inactive particles are
     # not evaluated at all.
-    touch &= (status == ST_CONVERGED) & live
-    rows = np.flatnonzero(live)
-    force = np.zeros((m, 3))
-    torque_i = np.zeros((m, 3))
-    torque_j = np.zeros((m, 3))
+    touch &= status == ST_CONVERGED
+    rows = np.arange(m, dtype=np.int64) if live is None else np.flatnonzero(live)
+    force = _work(scene, "force", (m, 3))
+    torque_i = _work(scene, "torque_i", (m, 3))
+    torque_j = _work(scene, "torque_j", (m, 3))
     stats.sliding += law_hertz_mindlin(rows, c.pair_i, c.pair_j, touch, overlap, normal, point,
                                        p.pos, p.vel, p.omega, p.quat, p.mass, p.inertia, p.r_eq,
                                        p.material_id,
@@ -126,8 +149,8 @@ def _plane_contacts(scene: Scene, active: np.ndarray, stats: StepStats) -> None:
     pl = scene.planes
     sh = scene.shapes
     n, P = p.n, pl.point.shape[0]
-    overlap = np.zeros((n, P))
-    point = np.zeros((n, P, 3))
+    overlap = _work(scene, "plane_overlap", (n, P))
+    point = _work(scene, "plane_point", (n, P, 3))
     geom_planes(scene.origin, scene.rot, p.shape_id, sh.shape_class, sh.semi_axes, sh.blockiness,
                 sh.r_bound, active, pl.point, pl.normal, pl.active, overlap, point)
     wp, ww = np.nonzero(overlap > 0.0)  # row-major: sorted by (particle, plane)

@@ -138,6 +138,8 @@ class Scene:
     wall_material: int = 0
     walls: object | None = None  # state.walls.Walls (triangle meshes)
     wall_force: np.ndarray | None = None  # (W, 3) load on each mesh wall, N
+    # Work arrays of the force evaluation, reused between steps (engine.forces); never saved.
+    scratch: dict = field(default_factory=dict, repr=False, compare=False)
 
     @classmethod
     def build(cls, shapes: list[Shape], materials: list[MaterialSpec], n: int, dt: float,

@@ -107,6 +107,31 @@ def no_squish_rotate(dt, qw, qx, qy, qz, lx, ly, lz, i1, i2, i3):
 
 
 @jit
+def isotropic_rotate(dt, qw, qx, qy, qz, lx, ly, lz, i_iso):
+    """Exact free rotation of a body with equal principal moments (a sphere, a cube-like sq).
+
+    omega = L / I is constant, so the body turns by |omega| dt about the world axis L:
+    q <- (cos theta/2, sin theta/2 L/|L|) * q. Same arguments as ``no_squish_rotate`` except
+    that L (lx, ly, lz) is in the WORLD frame and ``i_iso`` is the common moment (kg m^2);
+    returns the renormalised quaternion only. One sine and cosine instead of NO_SQUISH's five
+    sub-rotations, and exact (no splitting error).
+    """
+    norm = math.sqrt(lx * lx + ly * ly + lz * lz)
+    if norm == 0.0:
+        return qw, qx, qy, qz
+    half = 0.5 * norm * dt / i_iso
+    c = math.cos(half)
+    s = math.sin(half) / norm
+    ax = s * lx
+    ay = s * ly
+    az = s * lz
+    return quat_normalize(c * qw - ax * qx - ay * qy - az * qz,
+                          c * qx + ax * qw + ay * qz - az * qy,
+                          c * qy - ax * qz + ay * qw + az * qx,
+                          c * qz + ax * qy - ay * qx + az * qw)
+
+
+@jit
 def body_angular_velocity(qw, qx, qy, qz, lx, ly, lz, i1, i2, i3):
     """World angular velocity omega = A_P (L_b / I) with L_b = A_P^T L.
 
@@ -195,11 +220,15 @@ def integrate_first_half(dt, pos, vel, quat, angmom, force, torque, mass, inerti
         qx = quat[k, 1]
         qy = quat[k, 2]
         qz = quat[k, 3]
-        A = quat_to_rot(qw, qx, qy, qz)
-        bx, by, bz = rot_apply_t(A, lx, ly, lz)
-        qw, qx, qy, qz, bx, by, bz = no_squish_rotate(dt, qw, qx, qy, qz, bx, by, bz,
-                                                      inertia[k, 0], inertia[k, 1],
-                                                      inertia[k, 2])
+        i1 = inertia[k, 0]
+        # Equal moments to round-off (the closed form leaves the last bit of a sphere's).
+        if abs(i1 - inertia[k, 1]) <= 1e-13 * i1 and abs(i1 - inertia[k, 2]) <= 1e-13 * i1:
+            qw, qx, qy, qz = isotropic_rotate(dt, qw, qx, qy, qz, lx, ly, lz, i1)
+        else:
+            A = quat_to_rot(qw, qx, qy, qz)
+            bx, by, bz = rot_apply_t(A, lx, ly, lz)
+            qw, qx, qy, qz, bx, by, bz = no_squish_rotate(dt, qw, qx, qy, qz, bx, by, bz, i1,
+                                                          inertia[k, 1], inertia[k, 2])
         quat[k, 0] = qw
         quat[k, 1] = qx
         quat[k, 2] = qy

@@ -1,0 +1,139 @@
+"""Particle-steps per second and cost per contact of settled beds, by shape class.
+
+    .venv/bin/python benchmarks/bench_throughput.py [--particles 1500] [--threads 1,2]
+        [--shapes sphere,sq_sphere,ellipsoid,cube,pebble] [--steps 400] [--scaling]
+
+A bed of N particles (d_eq = 5 mm, Table 3 material with e = 0.5) is dropped from a loose
+lattice into a box of planes with a floor and settles for ``--settle`` s; then ``--steps`` steps
+are timed with the production step (``engine.step.advance``: poses, broad phase, contact
+geometry, law, walls, integration). Reported per shape and thread count: µs per step,
+particle-steps/s, contacts per particle, and ns per contact (step time / contacts: everything
+included). "Python overhead" is the step time of an 8-particle bed of the same class, the fixed
+per-step cost that does not scale with N, as a share of the N-particle step. ``sq_sphere`` is
+a sphere forced through the superquadric Newton kernel (class SQ). ``--scaling`` times spheres
+and pebbles at 1k, 4k, 16k and 64k particles (cost per particle-step should stay flat).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import time
+
+import numba
+import numpy as np
+
+from polysq_cli.engine.scene import MaterialSpec, Planes, Scene
+from polysq_cli.engine.step import advance, prime
+from polysq_cli.kernels.constants import SQ
+from polysq_cli.pipeline.insertion import random_quaternions
+from polysq_cli.shapes import Shape
+
+D_EQ = 0.005
+MATERIAL = MaterialSpec(density=2500.0, youngs_modulus=5e8, poisson_ratio=0.25,
+                        sliding_friction=0.3, rolling_friction=0.0, tangential_damping=0.3,
+                        restitution=0.5)
+SHAPES = {
+    "sphere": lambda: Shape.preset("sphere", d_eq=D_EQ),
+    "sq_sphere": lambda: Shape.preset("sphere", d_eq=D_EQ),
+    "ellipsoid": lambda: Shape.preset("ellipsoid", d_eq=D_EQ),
+    "cube": lambda: Shape.preset("cube", d_eq=D_EQ),
+    "pebble": lambda: Shape.preset("pebble", d_eq=D_EQ),
+}
+
+
+def rayleigh_step() -> float:
+    nu = MATERIAL.poisson_ratio
+    g = MATERIAL.youngs_modulus / (2 * (1 + nu))
+    return math.pi * 0.5 * D_EQ * math.sqrt(MATERIAL.density / g) / (0.1631 * nu + 0.8766)
+
+
+def bed(name: str, n: int, seed: int = 1) -> Scene:
+    """N particles in random orientations on a loose cubic lattice (spacing 2.05 bounding
+    radii) in a box of planes about 1.6 (N/4)^(1/3) columns wide: a bed about twice as tall as
+    wide once settled."""
+    shape = SHAPES[name]()
+    r = shape.bounding_radius
+    a = 2.05 * r
+    side = max(2, int(round((n / 4.0) ** (1.0 / 3.0) * 1.6)))  # columns per side
+    half = 0.5 * side * a
+    planes = Planes.of([(0, 0, 0), (-half, 0, 0), (half, 0, 0), (0, -half, 0), (0, half, 0)],
+                       [(0, 0, 1), (1, 0, 0), (-1, 0, 0), (0, 1, 0), (0, -1, 0)])
+    scene = Scene.build([shape], [MATERIAL], n, dt=0.15 * rayleigh_step(), planes=planes)
+    if name == "sq_sphere":
+        scene.shapes.shape_class[:] = SQ
+    rng = np.random.default_rng(seed)
+    quats = random_quaternions(rng, n)
+    for k in range(n):
+        ix, iy, iz = k % side, (k // side) % side, k // side**2
+        origin = (-half + a * (ix + 0.5), -half + a * (iy + 0.5), a * (iz + 0.5))
+        jitter = rng.uniform(-0.02, 0.02, 3) * r
+        scene.place(k, np.add(origin, jitter), quats[k])
+    return scene
+
+
+def settle(scene: Scene, seconds: float) -> None:
+    """Let the bed fall and settle: three quarters of the time at 10 g (the lattice collapses
+    3 x sooner), the rest at 1 g."""
+    g = scene.gravity.copy()
+    scene.gravity = 10.0 * g
+    prime(scene)
+    advance(scene, max(1, int(0.75 * seconds / scene.dt)))
+    scene.gravity = g
+    advance(scene, max(1, int(0.25 * seconds / scene.dt)))
+
+
+def time_steps(scene: Scene, steps: int) -> tuple[float, float]:
+    """Seconds per step and mean contacts (particle pairs + walls) over ``steps`` steps."""
+    contacts = []
+
+    def count(sc, st):
+        contacts.append(st.contacts + st.wall_contacts)
+
+    advance(scene, 5)  # warm caches after any thread-count change
+    t = time.perf_counter()
+    advance(scene, steps, on_step=count)
+    return (time.perf_counter() - t) / steps, float(np.mean(contacts))
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--particles", type=int, default=1500)
+    ap.add_argument("--shapes", default="sphere,sq_sphere,ellipsoid,cube,pebble")
+    ap.add_argument("--threads", default="1,2")
+    ap.add_argument("--settle", type=float, default=0.04, help="s of settling before timing")
+    ap.add_argument("--steps", type=int, default=400)
+    ap.add_argument("--scaling", action="store_true")
+    args = ap.parse_args()
+    threads = [int(t) for t in args.threads.split(",")]
+    print(f"numba {numba.__version__}, threading layer via NUMBA_THREADING_LAYER="
+          f"{numba.config.THREADING_LAYER}, max threads {numba.config.NUMBA_NUM_THREADS}")
+    print(f"{'shape':10s} {'N':>6s} {'thr':>3s} {'us/step':>9s} {'psteps/s':>10s} "
+          f"{'cont/p':>6s} {'ns/contact':>10s} {'py ovh':>7s}")
+    for name in args.shapes.split(","):
+        scene = bed(name, args.particles)
+        tiny = bed(name, 8)
+        settle(scene, args.settle)
+        settle(tiny, 0.002)
+        for th in threads:
+            numba.set_num_threads(th)
+            per_step, contacts = time_steps(scene, args.steps)
+            fixed, _ = time_steps(tiny, args.steps)
+            n = scene.particles.n
+            print(f"{name:10s} {n:6d} {th:3d} {per_step * 1e6:9.0f} {n / per_step:10.3g} "
+                  f"{contacts / n:6.2f} {per_step / max(contacts, 1) * 1e9:10.0f} "
+                  f"{fixed / per_step:7.1%}", flush=True)
+    if args.scaling:
+        numba.set_num_threads(threads[-1])
+        print(f"\nscaling ({threads[-1]} threads): ns per particle-step")
+        for name in ("sphere", "pebble"):
+            for n in (1000, 4000, 16000, 64000):
+                scene = bed(name, n)
+                settle(scene, 0.01)
+                per_step, contacts = time_steps(scene, max(20, args.steps * 1000 // n))
+                print(f"{name:10s} {n:6d} {per_step / n * 1e9:10.0f} ns  "
+                      f"({contacts / n:.2f} contacts/particle)", flush=True)
+
+
+if __name__ == "__main__":
+    main()
