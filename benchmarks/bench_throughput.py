@@ -10,8 +10,8 @@ geometry, law, walls, integration). Reported per shape and thread count: µs per
 particle-steps/s, contacts per particle, and ns per contact (step time / contacts: everything
 included). "Python overhead" is the step time of an 8-particle bed of the same class, the fixed
 per-step cost that does not scale with N, as a share of the N-particle step. ``sq_sphere`` is
-a sphere forced through the superquadric Newton kernel (class SQ). ``--scaling`` times spheres
-and pebbles at 1k, 4k, 16k and 64k particles (cost per particle-step should stay flat).
+a sphere forced through the superquadric Newton kernel (class SQ). ``--scaling`` times
+beds of growing N (cost per particle-step should stay flat).
 """
 
 from __future__ import annotations
@@ -103,7 +103,8 @@ def main() -> None:
     ap.add_argument("--threads", default="1,2")
     ap.add_argument("--settle", type=float, default=0.04, help="s of settling before timing")
     ap.add_argument("--steps", type=int, default=400)
-    ap.add_argument("--scaling", action="store_true")
+    ap.add_argument("--scaling", default="", metavar="SHAPE:N,N,...;SHAPE:...",
+                    help="cost per particle-step against N, e.g. 'sphere:1000,4000,16000,64000'")
     args = ap.parse_args()
     threads = [int(t) for t in args.threads.split(",")]
     print(f"numba {numba.__version__}, threading layer via NUMBA_THREADING_LAYER="
@@ -123,16 +124,16 @@ def main() -> None:
             print(f"{name:10s} {n:6d} {th:3d} {per_step * 1e6:9.0f} {n / per_step:10.3g} "
                   f"{contacts / n:6.2f} {per_step / max(contacts, 1) * 1e9:10.0f} "
                   f"{fixed / per_step:7.1%}", flush=True)
-    if args.scaling:
+    for spec in filter(None, args.scaling.split(";")):
+        name, counts = spec.split(":")
         numba.set_num_threads(threads[-1])
         print(f"\nscaling ({threads[-1]} threads): ns per particle-step")
-        for name in ("sphere", "pebble"):
-            for n in (1000, 4000, 16000, 64000):
-                scene = bed(name, n)
-                settle(scene, 0.01)
-                per_step, contacts = time_steps(scene, max(20, args.steps * 1000 // n))
-                print(f"{name:10s} {n:6d} {per_step / n * 1e9:10.0f} ns  "
-                      f"({contacts / n:.2f} contacts/particle)", flush=True)
+        for n in map(int, counts.split(",")):
+            scene = bed(name, n)
+            settle(scene, 0.01)
+            per_step, contacts = time_steps(scene, max(20, args.steps * 1000 // n))
+            print(f"{name:10s} {n:6d} {per_step / n * 1e9:10.0f} ns  "
+                  f"({contacts / n:.2f} contacts/particle)", flush=True)
 
 
 if __name__ == "__main__":

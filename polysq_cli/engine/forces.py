@@ -149,25 +149,29 @@ def _plane_contacts(scene: Scene, active: np.ndarray, stats: StepStats) -> None:
     pl = scene.planes
     sh = scene.shapes
     n, P = p.n, pl.point.shape[0]
-    overlap = _work(scene, "plane_overlap", (n, P))
-    point = _work(scene, "plane_point", (n, P, 3))
-    geom_planes(scene.origin, scene.rot, p.shape_id, sh.shape_class, sh.semi_axes, sh.blockiness,
-                sh.r_bound, active, pl.point, pl.normal, pl.active, overlap, point)
-    wp, ww = np.nonzero(overlap > 0.0)  # row-major: sorted by (particle, plane)
-    wp = wp.astype(np.int64)
-    ww = ww.astype(np.int64)
+    # Room for every particle on two walls; a corner-packed scene that needs more retries.
+    cap = 2 * n
+    while True:
+        wp = _work(scene, "plane_p", (cap,), np.int64)
+        ww = _work(scene, "plane_w", (cap,), np.int64)
+        ov = _work(scene, "plane_overlap", (cap,))
+        pts = _work(scene, "plane_point", (cap, 3))
+        k = geom_planes(scene.origin, scene.rot, p.shape_id, sh.shape_class, sh.semi_axes,
+                        sh.blockiness, sh.r_bound, active, pl.point, pl.normal, pl.active, wp,
+                        ww, ov, pts)
+        if k >= 0:
+            break
+        cap = n * P
+    wp, ww, ov, pts = wp[:k].copy(), ww[:k].copy(), ov[:k], pts[:k]
     c = scene.contacts
-    hist = np.zeros((wp.size, N_HIST))
+    hist = np.zeros((k, N_HIST))
     carry_history(c.wall_p, c.wall_w, c.wall_hist, wp, ww, hist)
     c.wall_p, c.wall_w, c.wall_hist = wp, ww, hist
-    if wp.size == 0:
+    if k == 0:
         return
-    k = wp.size
     rows = np.arange(k, dtype=np.int64)
     touch = np.ones(k, bool)
-    ov = overlap[wp, ww]
     nrm = pl.normal[ww]
-    pts = point[wp, ww]
     force = np.zeros((k, 3))
     torque = np.zeros((k, 3))
     stats.sliding += law_hertz_mindlin_wall(rows, wp, ww, touch, ov, nrm, pts, p.pos, p.vel,

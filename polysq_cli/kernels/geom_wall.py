@@ -36,8 +36,8 @@ def plane_contact(O, R, semi, n1, n2, sphere, px, py, pz, nx, ny, nz):
 
 @jit
 def geom_planes(origin, rot, shape_id, shape_class, semi_axes, blockiness, r_bound, active,
-                plane_point, plane_normal, plane_active, overlap, point):
-    """Every active particle against every active plane.
+                plane_point, plane_normal, plane_active, out_p, out_w, out_overlap, out_point):
+    """Every active particle against every active plane, as a compact list of contacts.
 
     Parameters
     ----------
@@ -45,19 +45,23 @@ def geom_planes(origin, rot, shape_id, shape_class, semi_axes, blockiness, r_bou
     shape_id : (N,) int64. shape_class, r_bound : (S,). semi_axes : (S, 6) m. blockiness : (S, 2).
     active : (N,) bool. plane_point, plane_normal : (P, 3), normal unit, into the domain.
     plane_active : (P,) bool.
-    overlap : (N, P) float64, written: overlap (m) where > 0, else 0.
-    point : (N, P, 3) float64, written: deepest point of the particle (m) where in contact.
+    out_p, out_w : (K,) int64, written: particle and plane of each contact, sorted by
+        (particle, plane). K >= N P always suffices.
+    out_overlap : (K,) float64, written: overlap (m), > 0.
+    out_point : (K, 3) float64, written: deepest point of the particle (m).
 
     Returns
     -------
-    int, number of contacts.
+    int, number of contacts (rows written); -1 if K was too small (nothing usable written).
     """
     count = 0
+    cap = out_p.shape[0]
     for k in range(origin.shape[0]):
+        if not active[k]:
+            continue
         s = shape_id[k]
         for p in range(plane_point.shape[0]):
-            overlap[k, p] = 0.0
-            if not (active[k] and plane_active[p]):
+            if not plane_active[p]:
                 continue
             nx = plane_normal[p, 0]
             ny = plane_normal[p, 1]
@@ -76,9 +80,13 @@ def geom_planes(origin, rot, shape_id, shape_class, semi_axes, blockiness, r_bou
                                         shape_class[s] == SPHERE, plane_point[p, 0],
                                         plane_point[p, 1], plane_point[p, 2], nx, ny, nz)
             if ov > 0.0:
-                overlap[k, p] = ov
-                point[k, p, 0] = x
-                point[k, p, 1] = y
-                point[k, p, 2] = z
+                if count == cap:
+                    return -1
+                out_p[count] = k
+                out_w[count] = p
+                out_overlap[count] = ov
+                out_point[count, 0] = x
+                out_point[count, 1] = y
+                out_point[count, 2] = z
                 count += 1
     return count

@@ -18,8 +18,6 @@ Material parameters come from a pair table whose columns are named in ``law_para
 
 import math
 
-import numba
-
 from polysq_cli.kernels._jit import jit
 from polysq_cli.kernels.constants import H_SHEAR_X, H_SHEAR_Y, H_SHEAR_Z
 from polysq_cli.kernels.law_params import (P_ALLOW_TENSION, P_C_N, P_C_T, P_CONTACT_MASS,
@@ -242,7 +240,7 @@ def _clear_row(k, hist, out0, out1, out2):
         out2[k, d] = 0.0
 
 
-@jit(parallel=True)
+@jit
 def law_hertz_mindlin(rows, pair_i, pair_j, touch, overlap, normal, point, pos, vel, omega, quat,
                       mass, inertia, r_eq, material_id, pair_params, hist, dt, force, torque_i,
                       torque_j):
@@ -278,7 +276,7 @@ def law_hertz_mindlin(rows, pair_i, pair_j, touch, overlap, normal, point, pos, 
     shape and lever arm (for spheres, r x n = 0 and m_c = m*).
     """
     n_sliding = 0
-    for m in numba.prange(rows.shape[0]):
+    for m in range(rows.shape[0]):
         k = rows[m]
         if not (touch[k] and overlap[k] > 0.0):
             _clear_row(k, hist, force, torque_i, torque_j)
@@ -328,7 +326,7 @@ def law_hertz_mindlin(rows, pair_i, pair_j, touch, overlap, normal, point, pos, 
     return n_sliding
 
 
-@jit(parallel=True)
+@jit
 def law_hertz_mindlin_wall(rows, wall_p, wall_w, touch, overlap, normal, point, pos, vel, omega,
                            quat, mass, inertia, r_eq, material_id, wall_vel, wall_material,
                            pair_params, hist, dt, force, torque):
@@ -359,7 +357,7 @@ def law_hertz_mindlin_wall(rows, wall_p, wall_w, touch, overlap, normal, point, 
     int, number of sliding contacts among ``rows``.
     """
     n_sliding = 0
-    for m in numba.prange(rows.shape[0]):
+    for m in range(rows.shape[0]):
         k = rows[m]
         if not (touch[k] and overlap[k] > 0.0):
             _clear_row(k, hist, force, torque, torque)

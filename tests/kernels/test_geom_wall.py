@@ -78,13 +78,20 @@ def test_array_kernel_matches_the_api_and_skips_inactive():
     active[3] = False
     planes_p = np.array([[0, 0, -0.001], [0.002, 0, 0]], float)
     planes_n = np.array([[0, 0, 1.0], [-1.0, 0, 0]])
+    out_p, out_w = np.zeros(2 * n, np.int64), np.zeros(2 * n, np.int64)
+    out_ov, out_pt = np.zeros(2 * n), np.zeros((2 * n, 3))
+    args = (origin, rot, sid, table.shape_class, table.semi_axes, table.blockiness,
+            table.r_bound, active, planes_p, planes_n, np.array([True, True]))
+    count = geom_planes(*args, out_p, out_w, out_ov, out_pt)
+    assert count > 5
+    assert geom_planes(*args, out_p[:count - 1], out_w, out_ov, out_pt) == -1  # too small
+    # Sorted by (particle, plane), positive overlaps only; dense (N, P) view for the checks.
+    keys = out_p[:count] * 2 + out_w[:count]
+    assert np.all(np.diff(keys) > 0) and np.all(out_ov[:count] > 0)
     overlap = np.zeros((n, 2))
     point = np.zeros((n, 2, 3))
-    count = geom_planes(origin, rot, sid, table.shape_class, table.semi_axes, table.blockiness,
-                        table.r_bound, active, planes_p, planes_n, np.array([True, True]),
-                        overlap, point)
-    assert count == np.count_nonzero(overlap)
-    assert count > 5
+    overlap[out_p[:count], out_w[:count]] = out_ov[:count]
+    point[out_p[:count], out_w[:count]] = out_pt[:count]
     assert np.all(overlap[3] == 0)
     from polysq_cli.kernels.quat import quat_mul
     for k in range(n):
