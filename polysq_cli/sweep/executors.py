@@ -149,7 +149,7 @@ def prepare(plan: SweepPlan) -> SweepState:
     plan.folder.mkdir(parents=True, exist_ok=True)
     (plan.folder / "cases").mkdir(exist_ok=True)
     (plan.folder / "logs").mkdir(exist_ok=True)
-    write_atomic(plan.folder / "sweep.resolved.yaml", plan.source.read_text())
+    write_atomic(plan.folder / "sweep.yaml", plan.source.read_text())
     state = SweepState(plan)
     for sc in plan.cases:
         path = plan.folder / "cases" / f"{sc.name}.yaml"
@@ -220,7 +220,7 @@ def run_dask(state: SweepState, address: str, threads: int,
     from distributed import Client, as_completed
 
     todo = [c for c in state.cases if c.status != DONE]
-    with Client(address, timeout="30s") as client:
+    with Client(address, timeout="10s") as client:
         futures = {}
         for cs in todo:
             fut = client.submit(run_case_process, *_task_args(state, cs, threads), pure=False,
