@@ -165,6 +165,8 @@ def discharged_mass_figure(collection: Collection) -> Figure:
     line per case with a curve; unfinished curves dashed, the outcome in the legend."""
     table = collection.table
     labels = case_labels(table)
+    # The paper's two study axes, named in the legend when they vary.
+    shown = [c for c in ("shape", "base_angle_deg") if varies(table, c)]
     fig = _figure(7.0, 4.6)
     ax = fig.add_subplot()
     missing = []
@@ -172,6 +174,10 @@ def discharged_mass_figure(collection: Collection) -> Figure:
         if run.discharge is None:
             missing.append(f"not shown: {label}: {_reason(row)}")
             continue
+        parts = [f"{row[c]:g}°" if c == "base_angle_deg" else str(row[c]) for c in shown
+                 if not _missing(row[c])]
+        if parts:
+            label = f"{label}: {', '.join(parts)}"
         outcome = row["finished"] if row["status"] == "done" else row["status"]
         ax.plot(run.discharge["time_s"].to_numpy(),
                 100.0 * run.discharge["discharged_fraction"].to_numpy(),

@@ -260,11 +260,14 @@ def test_discharged_mass_curves(sweep, report):
     curves = lines(ax, "discharge")
     table = report.table.set_index("case")
     labels = [c.get_label() for c in curves]
-    assert labels == ["hopper-a30-sphere", "hopper-a30-cube", "hopper-a30-sq4 (jammed)",
-                      "hopper-a30-sq6", "hopper-a60-sphere", "hopper-a60-cube (jammed)",
-                      "hopper-a60-sq4 (running)", "hopper-a60-sq6"]
+    assert labels == ["hopper-a30-sphere: sphere, 30°", "hopper-a30-cube: cube, 30°",
+                      "hopper-a30-sq4: sq 1:1:1 n=4, 30° (jammed)",
+                      "hopper-a30-sq6: sq 1:1:1 n=6, 30°", "hopper-a60-sphere: sphere, 60°",
+                      "hopper-a60-cube: cube, 60° (jammed)",
+                      "hopper-a60-sq4: sq 1:1:1 n=4, 60° (running)",
+                      "hopper-a60-sq6: sq 1:1:1 n=6, 60°"]
     for line in curves:
-        case = line.get_label().split(" ")[0]
+        case = line.get_label().split(":")[0]
         data = pd.read_csv(sweep / table.loc[case, "folder"] / "02_discharge" /
                            "discharge.csv", on_bad_lines="skip").dropna()
         np.testing.assert_allclose(line.get_ydata(), 100.0 * data["discharged_fraction"])
