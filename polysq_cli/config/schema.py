@@ -216,6 +216,21 @@ class DischargeStage(Strict):
 Stage = Annotated[Union[PackingStage, DischargeStage], Field(discriminator="kind")]
 
 
+class Solver(Strict):
+    """Numerical settings of the contact search (the defaults are the tested ones; see
+    benchmarks/RESULTS.md for what they cost and buy)."""
+
+    newton_tolerance: float = Field(
+        1e-12, gt=0.0, le=1e-3, allow_inf_nan=False,
+        description="convergence tolerance of the midway-point Newton solve (dimensionless, "
+                    "relative to the body size)")
+    newton_max_iterations: int = Field(50, ge=5, le=1000,
+                                       description="iteration cap of one Newton solve")
+    skin: float = Field(0.1, gt=0.0, le=2.0, allow_inf_nan=False,
+                        description="Verlet skin as a fraction of the smallest bounding radius; "
+                                    "the neighbour list is rebuilt when a body moves skin / 2")
+
+
 class Output(Strict):
     directory: str = Field("runs", description="parent folder of run folders")
     frame_interval: Duration = Field(0.01, description="s between trajectory frames")
@@ -238,6 +253,7 @@ class Case(Strict):
     geometry: Geometry = Geometry()
     time_step: TimeStep = TimeStep(rayleigh_fraction=0.15)
     stages: list[Stage] = Field(min_length=1)
+    solver: Solver = Solver()
     output: Output = Output()
 
 

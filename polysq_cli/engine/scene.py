@@ -225,6 +225,9 @@ def scene_from_case(case) -> Scene:
     scene = Scene.build(shapes, specs, int(shape_of.size), dt=derive.resolved_time_step(case),
                         gravity=case.gravity, shape_of=shape_of, material_of=material_of)
     scene.pair_params = table
+    scene.newton_tol = case.solver.newton_tolerance
+    scene.newton_max_iter = case.solver.newton_max_iterations
+    scene.skin = case.solver.skin * float(scene.shapes.r_bound.min())
     scene.particles.status[:] = WAITING
     scene.wall_material = names.index(derive.wall_material_name(case))
     from polysq_cli.geometry.mesh import build_walls
