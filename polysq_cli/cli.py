@@ -334,16 +334,9 @@ def run(
         console.print(table)
 
 
-def _param_text(value) -> str:
-    if isinstance(value, dict) and len(value) == 1:
-        (k, v), = value.items()
-        return f"{k}={_param_text(v)}" if k != "preset" else str(v)
-    if isinstance(value, (dict, list)):
-        return json.dumps(value, separators=(",", ":"))
-    return str(value)
-
-
 def _sweep_table(state, title: str, limit: int | None = None) -> Table:
+    from polysq_cli.report.collect import dotted, render_value
+
     counts = state.counts()
     caption = ", ".join(f"{n} {k}" for k, n in counts.items())
     table = Table(title=escape(title), caption=escape(caption))
@@ -359,7 +352,8 @@ def _sweep_table(state, title: str, limit: int | None = None) -> Table:
         if c.status == "failed":
             status = "[red]failed[/red]"
         table.add_row(escape(c.case.name),
-                      *[escape(_param_text(c.case.params.get(p, "-")))
+                      *[escape(str(render_value(dotted(p), c.case.params[p]))
+                               if p in c.case.params else "-")
                         for p in state.plan.parameters],
                       status, "" if c.wall_time_s is None else f"{c.wall_time_s:.1f}",
                       "" if q is None else f"{q:.5g}")

@@ -58,9 +58,7 @@ def _rebuild(scene: Scene, origin: np.ndarray, active: np.ndarray) -> None:
     carry_history(c.pair_i, c.pair_j, c.hist, new_i, new_j, new_hist)
     c.pair_i, c.pair_j, c.hist = new_i, new_j, new_hist
     c.pair_class = pair_class(scene.shapes.shape_class, p.shape_id, new_i, new_j)
-    # Rows of each pair class, fixed until the next rebuild.
-    scene.scratch["class_rows"] = {klass: rows for klass in PAIR_GEOMETRY
-                                   if (rows := np.flatnonzero(c.pair_class == klass)).size}
+    scene.scratch.pop("class_rows", None)  # recomputed from the new list on first use
     c.origin_at_build = origin.copy()
     c.active_at_build = active.copy()
     c.rebuilds += 1
@@ -98,11 +96,11 @@ def _particle_pairs(scene: Scene, active: np.ndarray, stats: StepStats) -> None:
     m = c.pair_i.size
     if m == 0:
         return
-    if "class_rows" not in scene.scratch:  # restored from a checkpoint: no rebuild yet
+    # Rows of each pair class, fixed until the next rebuild (or checkpoint restore).
+    if "class_rows" not in scene.scratch:
         scene.scratch["class_rows"] = {klass: rows for klass in PAIR_GEOMETRY
                                        if (rows := np.flatnonzero(c.pair_class == klass)).size}
-    everyone = bool(active.all())
-    live = None if everyone else active[c.pair_i] & active[c.pair_j]
+    live = None if active.all() else active[c.pair_i] & active[c.pair_j]
     touch = _work(scene, "touch", (m,), np.bool_)
     overlap = _work(scene, "overlap", (m,))
     normal = _work(scene, "normal", (m, 3))

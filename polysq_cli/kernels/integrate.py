@@ -28,7 +28,7 @@ import math
 import numba
 
 from polysq_cli.kernels._jit import jit
-from polysq_cli.kernels.quat import quat_normalize, quat_to_rot, rot_apply, rot_apply_t
+from polysq_cli.kernels.quat import quat_mul, quat_normalize, quat_to_rot, rot_apply, rot_apply_t
 
 
 @jit
@@ -122,13 +122,7 @@ def isotropic_rotate(dt, qw, qx, qy, qz, lx, ly, lz, i_iso):
     half = 0.5 * norm * dt / i_iso
     c = math.cos(half)
     s = math.sin(half) / norm
-    ax = s * lx
-    ay = s * ly
-    az = s * lz
-    return quat_normalize(c * qw - ax * qx - ay * qy - az * qz,
-                          c * qx + ax * qw + ay * qz - az * qy,
-                          c * qy - ax * qz + ay * qw + az * qx,
-                          c * qz + ax * qy - ay * qx + az * qw)
+    return quat_normalize(*quat_mul(c, s * lx, s * ly, s * lz, qw, qx, qy, qz))
 
 
 @jit
