@@ -114,9 +114,11 @@ def geom_sphere_sphere(rows, pair_i, pair_j, origin, rot, shape_id, semi_axes, b
         if d >= ri + rj or d == 0.0:
             # Coincident centres have no normal; they never occur in a sane run and the
             # instability guard reports the overlap.
-            _separated(k, status, touch, overlap, iters, hist)
-            if d == 0.0:
-                status[k] = ST_SINGULAR
+            status[k] = ST_SINGULAR if d == 0.0 else ST_SEPARATED
+            touch[k] = False
+            overlap[k] = 0.0
+            iters[k] = 0
+            hist[k, H_WARM] = 0.0
             continue
         s = ri / (ri + rj)
         status[k] = ST_CONVERGED

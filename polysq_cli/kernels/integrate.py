@@ -28,7 +28,8 @@ import math
 import numba
 
 from polysq_cli.kernels._jit import jit
-from polysq_cli.kernels.quat import quat_mul, quat_normalize, quat_to_rot, rot_apply, rot_apply_t
+from polysq_cli.kernels.quat import (equal_moments, quat_mul, quat_normalize, quat_to_rot, rot_apply,
+                                    rot_apply_t)
 
 
 @jit
@@ -143,6 +144,8 @@ def body_angular_velocity(qw, qx, qy, qz, lx, ly, lz, i1, i2, i3):
     (wx, wy, wz) : tuple of float
         Angular velocity, world frame, rad/s.
     """
+    if equal_moments(i1, i2, i3):
+        return lx / i1, ly / i1, lz / i1
     A = quat_to_rot(qw, qx, qy, qz)
     bx, by, bz = rot_apply_t(A, lx, ly, lz)
     return rot_apply(A, bx / i1, by / i2, bz / i3)
@@ -215,8 +218,7 @@ def integrate_first_half(dt, pos, vel, quat, angmom, force, torque, mass, inerti
         qy = quat[k, 2]
         qz = quat[k, 3]
         i1 = inertia[k, 0]
-        # Equal moments to round-off (the closed form leaves the last bit of a sphere's).
-        if abs(i1 - inertia[k, 1]) <= 1e-13 * i1 and abs(i1 - inertia[k, 2]) <= 1e-13 * i1:
+        if equal_moments(i1, inertia[k, 1], inertia[k, 2]):
             qw, qx, qy, qz = isotropic_rotate(dt, qw, qx, qy, qz, lx, ly, lz, i1)
         else:
             A = quat_to_rot(qw, qx, qy, qz)

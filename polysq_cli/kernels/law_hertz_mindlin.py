@@ -22,7 +22,7 @@ from polysq_cli.kernels._jit import jit
 from polysq_cli.kernels.constants import H_SHEAR_X, H_SHEAR_Y, H_SHEAR_Z
 from polysq_cli.kernels.law_params import (P_ALLOW_TENSION, P_C_N, P_C_T, P_CONTACT_MASS,
                                            P_ESTAR, P_MU_R, P_MU_S, P_NU)
-from polysq_cli.kernels.quat import quat_to_rot, rot_apply_t
+from polysq_cli.kernels.quat import equal_moments, quat_to_rot, rot_apply_t
 
 # A spring whose projection onto the new tangent plane keeps less than 1e-10 of its length was
 # (numerically) parallel to the new normal: it has no tangential direction left and is dropped.
@@ -197,21 +197,31 @@ def _point_velocity(vel, omega, pos, p, px, py, pz):
 
 
 @jit
-def _inv_rot_mass(quat, inertia, k, ax, ay, az):
-    """a . I_k^-1 a for a world vector a, with I_k^-1 = A_P diag(1 / I) A_P^T."""
-    R = quat_to_rot(quat[k, 0], quat[k, 1], quat[k, 2], quat[k, 3])
-    bx, by, bz = rot_apply_t(R, ax, ay, az)
-    return bx * bx / inertia[k, 0] + by * by / inertia[k, 1] + bz * bz / inertia[k, 2]
+def contact_point_mass(rx, ry, rz, nx, ny, nz, mass, i1, i2, i3, qw, qx, qy, qz):
+    """1 / m_eff contribution of one body at a contact point along n: 1/m + (r x n) I^-1 (r x n).
+
+    r = (rx, ry, rz): contact point minus mass centre (m, world); n unit (world); mass (kg);
+    i1, i2, i3 principal moments (kg m^2); (qw, qx, qy, qz) principal frame -> world. Scalars
+    only, so the hot loops inline it without passing arrays.
+    """
+    cx, cy, cz = _cross(rx, ry, rz, nx, ny, nz)
+    c2 = cx * cx + cy * cy + cz * cz
+    inv_m = 1.0 / mass
+    # A normal through the mass centre (spheres, up to round-off) has no lever arm, and an
+    # isotropic body has I^-1 = 1/I in every frame: neither needs the rotation.
+    if c2 <= 1e-24 * (rx * rx + ry * ry + rz * rz):
+        return inv_m
+    if equal_moments(i1, i2, i3):
+        return inv_m + c2 / i1
+    bx, by, bz = rot_apply_t(quat_to_rot(qw, qx, qy, qz), cx, cy, cz)
+    return inv_m + bx * bx / i1 + by * by / i2 + bz * bz / i3
 
 
 @jit
-def contact_point_mass(pos, quat, inertia, mass, k, px, py, pz, nx, ny, nz):
-    """1 / m_eff contribution of body k at the contact point along n: 1/m + (r x n) I^-1 (r x n)."""
-    cx, cy, cz = _cross(px - pos[k, 0], py - pos[k, 1], pz - pos[k, 2], nx, ny, nz)
-    # A normal through the mass centre (spheres always) has no lever arm: skip the rotation.
-    if cx * cx + cy * cy + cz * cz == 0.0:
-        return 1.0 / mass[k]
-    return 1.0 / mass[k] + _inv_rot_mass(quat, inertia, k, cx, cy, cz)
+def _body_point_mass(pos, quat, inertia, mass, k, px, py, pz, nx, ny, nz):
+    return contact_point_mass(px - pos[k, 0], py - pos[k, 1], pz - pos[k, 2], nx, ny, nz,
+                              mass[k], inertia[k, 0], inertia[k, 1], inertia[k, 2], quat[k, 0],
+                              quat[k, 1], quat[k, 2], quat[k, 3])
 
 
 @jit
@@ -227,17 +237,6 @@ def _store_spring(k, hist, s):
     hist[k, H_SHEAR_X] = s[0]
     hist[k, H_SHEAR_Y] = s[1]
     hist[k, H_SHEAR_Z] = s[2]
-
-
-@jit
-def _clear_row(k, hist, out0, out1, out2):
-    hist[k, H_SHEAR_X] = 0.0
-    hist[k, H_SHEAR_Y] = 0.0
-    hist[k, H_SHEAR_Z] = 0.0
-    for d in range(3):
-        out0[k, d] = 0.0
-        out1[k, d] = 0.0
-        out2[k, d] = 0.0
 
 
 @jit
@@ -279,7 +278,13 @@ def law_hertz_mindlin(rows, pair_i, pair_j, touch, overlap, normal, point, pos, 
     for m in range(rows.shape[0]):
         k = rows[m]
         if not (touch[k] and overlap[k] > 0.0):
-            _clear_row(k, hist, force, torque_i, torque_j)
+            hist[k, H_SHEAR_X] = 0.0
+            hist[k, H_SHEAR_Y] = 0.0
+            hist[k, H_SHEAR_Z] = 0.0
+            for d in range(3):
+                force[k, d] = 0.0
+                torque_i[k, d] = 0.0
+                torque_j[k, d] = 0.0
             continue
         i = pair_i[k]
         j = pair_j[k]
@@ -300,9 +305,8 @@ def law_hertz_mindlin(rows, pair_i, pair_j, touch, overlap, normal, point, pos, 
         nz = normal[k, 2]
         m_damp = m_red
         if cmass:
-            m_damp = 1.0 / (contact_point_mass(pos, quat, inertia, mass, i, px, py, pz, nx, ny, nz)
-                            + contact_point_mass(pos, quat, inertia, mass, j, px, py, pz, nx, ny,
-                                                 nz))
+            m_damp = 1.0 / (_body_point_mass(pos, quat, inertia, mass, i, px, py, pz, nx, ny, nz)
+                            + _body_point_mass(pos, quat, inertia, mass, j, px, py, pz, nx, ny, nz))
         f, mri, mrj, s, sliding = hertz_mindlin(
             overlap[k], (nx, ny, nz),
             (vjx - vix, vjy - viy, vjz - viz),
@@ -360,7 +364,12 @@ def law_hertz_mindlin_wall(rows, wall_p, wall_w, touch, overlap, normal, point, 
     for m in range(rows.shape[0]):
         k = rows[m]
         if not (touch[k] and overlap[k] > 0.0):
-            _clear_row(k, hist, force, torque, torque)
+            hist[k, H_SHEAR_X] = 0.0
+            hist[k, H_SHEAR_Y] = 0.0
+            hist[k, H_SHEAR_Z] = 0.0
+            for d in range(3):
+                force[k, d] = 0.0
+                torque[k, d] = 0.0
             continue
         p = wall_p[k]
         w = wall_w[k]
@@ -375,7 +384,7 @@ def law_hertz_mindlin_wall(rows, wall_p, wall_w, touch, overlap, normal, point, 
         nz = normal[k, 2]
         m_damp = mass[p]
         if cmass:
-            m_damp = 1.0 / contact_point_mass(pos, quat, inertia, mass, p, px, py, pz, nx, ny, nz)
+            m_damp = 1.0 / _body_point_mass(pos, quat, inertia, mass, p, px, py, pz, nx, ny, nz)
         # r_i = 0: the wall's rolling torque is discarded, and 0 avoids inf * 0.
         f, mri, mrj, s, sliding = hertz_mindlin(
             overlap[k], (nx, ny, nz),

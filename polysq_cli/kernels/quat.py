@@ -69,3 +69,12 @@ def quat_mul(aw, ax, ay, az, bw, bx, by, bz):
 def quat_normalize(w, x, y, z):
     s = 1.0 / math.sqrt(w * w + x * x + y * y + z * z)
     return (w * s, x * s, y * s, z * s)
+
+
+@jit
+def equal_moments(i1, i2, i3):
+    """True when three principal moments are equal to round-off (1e-13 relative): the body's
+    inertia tensor is then a multiple of the identity in every frame, so rotations into the
+    principal frame can be skipped. The closed-form mass properties leave the last bit of a
+    sphere's moments unequal, hence the tolerance."""
+    return abs(i1 - i2) <= 1e-13 * i1 and abs(i1 - i3) <= 1e-13 * i1
