@@ -4,8 +4,10 @@ octant pair, octant check (paper §3.2; PHYSICS.md §4).
 The octant pair that contains the true midway point is always among the survivors (the point lies
 inside both bodies and hence inside both octant boxes), and an octant-pair solution that passes
 the octant check is the unique midway point of the whole bodies (geom_sq). So pairs are tried
-warm pair first, then the pair holding the segment guess, then the rest; the first accepted answer
-ends the search. If every octant pair fails, one Newton solve on the piecewise (C1) gauge is the
+warm pair first (before the box test, which a lasting contact then never needs), then the pair
+holding the segment guess, then the rest; the first accepted answer ends the search. The 64 box
+pairs are pruned by testing each octant box against the other body's whole box first. If every
+octant pair fails, one Newton solve on the piecewise (C1) gauge is the
 fallback; failures are reported, never hidden.
 """
 
@@ -39,7 +41,7 @@ def _rel_rotation(Ri, Rj):
     return r, a
 
 
-@jit
+@jit(inline="always")
 def obb_overlap(t0, t1, t2, R, A, ea0, ea1, ea2, eb0, eb1, eb2):
     """15-axis separating-axis test (PHYSICS.md §4). t = centre of B minus centre of A in A's
     frame, R = R_A^T R_B and A = |R| + eps, both row-major; e = half-extents. True if the boxes
@@ -58,25 +60,39 @@ def obb_overlap(t0, t1, t2, R, A, ea0, ea1, ea2, eb0, eb1, eb2):
         return False
     if abs(t0 * R[2] + t1 * R[5] + t2 * R[8]) > ea0 * A[2] + ea1 * A[5] + ea2 * A[8] + eb2:
         return False
-    # The nine cross axes A_i x B_j.
-    ea = (ea0, ea1, ea2)
-    eb = (eb0, eb1, eb2)
-    t = (t0, t1, t2)
-    for i in range(3):
-        i1 = (i + 1) % 3
-        i2 = (i + 2) % 3
-        for j in range(3):
-            j1 = (j + 1) % 3
-            j2 = (j + 2) % 3
-            lhs = abs(t[i2] * R[3 * i1 + j] - t[i1] * R[3 * i2 + j])
-            rhs = (ea[i1] * A[3 * i2 + j] + ea[i2] * A[3 * i1 + j]
-                   + eb[j1] * A[3 * i + j2] + eb[j2] * A[3 * i + j1])
-            if lhs > rhs:
-                return False
+    # The nine cross axes A_i x B_j, unrolled (tuples indexed by a loop variable spill to
+    # memory).
+    if abs(t2 * R[3] - t1 * R[6]) > (ea1 * A[6] + ea2 * A[3]
+                                              + eb1 * A[2] + eb2 * A[1]):
+        return False
+    if abs(t2 * R[4] - t1 * R[7]) > (ea1 * A[7] + ea2 * A[4]
+                                              + eb2 * A[0] + eb0 * A[2]):
+        return False
+    if abs(t2 * R[5] - t1 * R[8]) > (ea1 * A[8] + ea2 * A[5]
+                                              + eb0 * A[1] + eb1 * A[0]):
+        return False
+    if abs(t0 * R[6] - t2 * R[0]) > (ea2 * A[0] + ea0 * A[6]
+                                              + eb1 * A[5] + eb2 * A[4]):
+        return False
+    if abs(t0 * R[7] - t2 * R[1]) > (ea2 * A[1] + ea0 * A[7]
+                                              + eb2 * A[3] + eb0 * A[5]):
+        return False
+    if abs(t0 * R[8] - t2 * R[2]) > (ea2 * A[2] + ea0 * A[8]
+                                              + eb0 * A[4] + eb1 * A[3]):
+        return False
+    if abs(t1 * R[0] - t0 * R[3]) > (ea0 * A[3] + ea1 * A[0]
+                                              + eb1 * A[8] + eb2 * A[7]):
+        return False
+    if abs(t1 * R[1] - t0 * R[4]) > (ea0 * A[4] + ea1 * A[1]
+                                              + eb2 * A[6] + eb0 * A[8]):
+        return False
+    if abs(t1 * R[2] - t0 * R[5]) > (ea0 * A[5] + ea1 * A[2]
+                                              + eb0 * A[7] + eb1 * A[6]):
+        return False
     return True
 
 
-@jit
+@jit(inline="always")
 def _octant_box(semi, k):
     """Local centre and half-extents of octant k's box [0, +-a] x [0, +-b] x [0, +-c]."""
     a = semi[1] if k & 1 else semi[0]
@@ -87,18 +103,55 @@ def _octant_box(semi, k):
 
 
 @jit
+def _body_box(semi):
+    """Local centre and half-extents of the whole body's box [-rx-, rx+] x [-ry-, ry+] x ..."""
+    return (0.5 * (semi[0] - semi[1]), 0.5 * (semi[2] - semi[3]), 0.5 * (semi[4] - semi[5]),
+            0.5 * (semi[0] + semi[1]), 0.5 * (semi[2] + semi[3]), 0.5 * (semi[4] + semi[5]))
+
+
+@jit
 def surviving_octant_pairs(Oi, Ri, semi_i, Oj, Rj, semi_j):
-    """64-bit mask of octant pairs (bit 8 ki + kj) whose boxes overlap."""
+    """64-bit mask of octant pairs (bit 8 ki + kj) whose boxes overlap.
+
+    An octant box lies inside its body's box, so a pair can only survive if each of its boxes
+    overlaps the other body's whole box: 8 + 8 tests against the body boxes select the
+    candidates, and only their combinations get the pair test (instead of all 64).
+    """
     R, A = _rel_rotation(Ri, Rj)
     dx, dy, dz = rot_apply_t(Ri, Oj[0] - Oi[0], Oj[1] - Oi[1], Oj[2] - Oi[2])
-    mask = 0
+    fax, fay, faz, fa0, fa1, fa2 = _body_box(semi_i)
+    fbx, fby, fbz, fb0, fb1, fb2 = _body_box(semi_j)
+    # Octant boxes of j (centres in frame i: d + R cB) against the body box of i.
+    jmask = 0
     for kj in range(8):
         bx, by, bz, eb0, eb1, eb2 = _octant_box(semi_j, kj)
-        # Centre of box B in frame i: d + R cB.
+        cx = dx + R[0] * bx + R[1] * by + R[2] * bz
+        cy = dy + R[3] * bx + R[4] * by + R[5] * bz
+        cz = dz + R[6] * bx + R[7] * by + R[8] * bz
+        if obb_overlap(cx - fax, cy - fay, cz - faz, R, A, fa0, fa1, fa2, eb0, eb1, eb2):
+            jmask |= 1 << kj
+    if jmask == 0:
+        return 0
+    # Octant boxes of i against the body box of j.
+    cx = dx + R[0] * fbx + R[1] * fby + R[2] * fbz
+    cy = dy + R[3] * fbx + R[4] * fby + R[5] * fbz
+    cz = dz + R[6] * fbx + R[7] * fby + R[8] * fbz
+    imask = 0
+    for ki in range(8):
+        ax, ay, az, ea0, ea1, ea2 = _octant_box(semi_i, ki)
+        if obb_overlap(cx - ax, cy - ay, cz - az, R, A, ea0, ea1, ea2, fb0, fb1, fb2):
+            imask |= 1 << ki
+    mask = 0
+    for kj in range(8):
+        if not (jmask >> kj) & 1:
+            continue
+        bx, by, bz, eb0, eb1, eb2 = _octant_box(semi_j, kj)
         cx = dx + R[0] * bx + R[1] * by + R[2] * bz
         cy = dy + R[3] * bx + R[4] * by + R[5] * bz
         cz = dz + R[6] * bx + R[7] * by + R[8] * bz
         for ki in range(8):
+            if not (imask >> ki) & 1:
+                continue
             ax, ay, az, ea0, ea1, ea2 = _octant_box(semi_i, ki)
             if obb_overlap(cx - ax, cy - ay, cz - az, R, A, ea0, ea1, ea2, eb0, eb1, eb2):
                 mask |= 1 << (8 * ki + kj)
@@ -117,9 +170,10 @@ def contact_polysq(Oi, Ri, semi_i, n1i, n2i, Oj, Rj, semi_j, n1j, n2j, warm, Xw,
                    tol, max_iter):
     """Contact of two poly-superquadrics (normalised lengths, see geom_sq).
 
-    Order: the centre-line support test and the 8 x 8 octant-box SAT (exact no-contact
-    certificates); Newton per surviving octant pair, warm pair first, then the pair holding the
-    segment guess, then the rest, accepting the first solution that passes the octant check;
+    Order: the centre-line support test (an exact no-contact certificate); Newton on the warm
+    octant pair, which ends the search when its solution passes the octant check; otherwise the
+    octant-box SAT (a second certificate) and Newton per surviving octant pair, the pair holding
+    the segment guess first, accepting the first solution that passes the octant check;
     finally the rescue of geom_sq (separation along the last normal, else the dual solve on the
     piecewise gauge). ``warm``/``Xw``/``muw``/``octw`` come from the contact history
     (octw = 8 ki + kj).
@@ -134,12 +188,6 @@ def contact_polysq(Oi, Ri, semi_i, n1i, n2i, Oj, Rj, semi_j, n1j, n2j, warm, Xw,
     if d > 0.0 and support_gap(dx / d, dy / d, dz / d, Oi, Ri, semi_i, n1i, n2i, Oj, Rj, semi_j,
                                n1j, n2j) > 0.0:
         return CONVERGED, False, 0.0, 0.0, 0.0, 0.0, seg, 1.0, -1, 0, 0
-    mask = surviving_octant_pairs(Oi, Ri, semi_i, Oj, Rj, semi_j)
-    if mask == 0:
-        return CONVERGED, False, 0.0, 0.0, 0.0, 0.0, seg, 1.0, -1, 0, 0
-    xi, yi, zi = rot_apply_t(Ri, seg[0] - Oi[0], seg[1] - Oi[1], seg[2] - Oi[2])
-    xj, yj, zj = rot_apply_t(Rj, seg[0] - Oj[0], seg[1] - Oj[1], seg[2] - Oj[2])
-    first = 8 * octant_of(xi, yi, zi) + octant_of(xj, yj, zj)
     iters = 0
     tried = 0
     found = -1
@@ -147,37 +195,48 @@ def contact_polysq(Oi, Ri, semi_i, n1i, n2i, Oj, Rj, semi_j, n1j, n2j, warm, Xw,
     mu = -1.0
     t = 2.0
     status = MAX_ITER
-    for slot in range(66):
-        if slot == 0:
-            if not warm or octw < 0:
-                continue
-            p = octw
-        elif slot == 1:
-            p = first
-            if warm and p == octw:
-                continue
-        else:
-            p = slot - 2
-            if p == first or (warm and p == octw):
-                continue
-        if not (mask >> p) & 1:
-            continue
+    # A warm octant pair whose solution passes the octant check is the unique midway point:
+    # the box test is then not needed at all (the common case of a lasting contact).
+    if warm and octw >= 0:
         tried += 1
-        guess = Xw if warm else seg
-        st, Xs, mus, ts, it = midway_solve(Oi, Ri, semi_i, n1i, n2i, p // 8, Oj, Rj, semi_j,
-                                           n1j, n2j, p % 8, guess, muw if warm else -1.0, tol,
-                                           max_iter)
+        st, Xs, mus, ts, it = midway_solve(Oi, Ri, semi_i, n1i, n2i, octw // 8, Oj, Rj, semi_j,
+                                           n1j, n2j, octw % 8, Xw, muw, tol, max_iter)
         iters += it
-        if st == CONVERGED and _accepts(Xs, Oi, Ri, p // 8, Oj, Rj, p % 8):
-            found = p
-            X = Xs
-            mu = mus
+        X = Xs
+        mu = mus
+        if st == CONVERGED and _accepts(Xs, Oi, Ri, octw // 8, Oj, Rj, octw % 8):
+            found = octw
             t = ts
             status = CONVERGED
-            break
-        if st == CONVERGED or found < 0:
+    if found < 0:
+        mask = surviving_octant_pairs(Oi, Ri, semi_i, Oj, Rj, semi_j)
+        if mask == 0:
+            return CONVERGED, False, 0.0, 0.0, 0.0, 0.0, seg, 1.0, -1, iters, tried
+        xi, yi, zi = rot_apply_t(Ri, seg[0] - Oi[0], seg[1] - Oi[1], seg[2] - Oi[2])
+        xj, yj, zj = rot_apply_t(Rj, seg[0] - Oj[0], seg[1] - Oj[1], seg[2] - Oj[2])
+        first = 8 * octant_of(xi, yi, zi) + octant_of(xj, yj, zj)
+        for slot in range(65):
+            if slot == 0:
+                p = first
+            else:
+                p = slot - 1
+                if p == first:
+                    continue
+            if (warm and p == octw) or not (mask >> p) & 1:
+                continue
+            tried += 1
+            guess = Xw if warm else seg
+            st, Xs, mus, ts, it = midway_solve(Oi, Ri, semi_i, n1i, n2i, p // 8, Oj, Rj,
+                                               semi_j, n1j, n2j, p % 8, guess,
+                                               muw if warm else -1.0, tol, max_iter)
+            iters += it
             X = Xs
             mu = mus
+            if st == CONVERGED and _accepts(Xs, Oi, Ri, p // 8, Oj, Rj, p % 8):
+                found = p
+                t = ts
+                status = CONVERGED
+                break
     if found < 0:
         sep, X, mu, t, it = rescue(X, mu, Oi, Ri, semi_i, n1i, n2i, -1, Oj, Rj, semi_j, n1j,
                                     n2j, -1, seg, tol, max_iter)

@@ -140,6 +140,15 @@ def polysq_support(ux, uy, uz, semi, n1, n2):
     a = semi[0] if ux >= 0.0 else semi[1]
     b = semi[2] if uy >= 0.0 else semi[3]
     c = semi[4] if uz >= 0.0 else semi[5]
+    if n1 == 2.0 and n2 == 2.0:
+        # Ellipsoid octant: x = (a^2 ux, b^2 uy, c^2 uz) / |(a ux, b uy, c uz)|, no powers.
+        ax = a * ux
+        by = b * uy
+        cz = c * uz
+        h = math.sqrt(ax * ax + by * by + cz * cz)
+        if h == 0.0:
+            return 0.0, 0.0, 0.0
+        return a * ax / h, b * by / h, c * cz / h
     p1 = a * abs(ux)
     p2 = b * abs(uy)
     p3 = c * abs(uz)
