@@ -14,82 +14,13 @@ fallback; failures are reported, never hidden.
 import math
 
 from polysq_cli.kernels._jit import jit
-from polysq_cli.kernels.geom_sq import (CONVERGED, MAX_ITER, rescue, finish_contact,
-                                        in_octant, midway_solve, octant_of, segment_guess,
-                                        support_gap)
+from polysq_cli.kernels.geom_sq import (CONVERGED, MAX_ITER, finish_contact, in_octant,
+                                        midway_solve, no_contact, octant_of, rescue,
+                                        segment_guess)
+from polysq_cli.kernels.obb import body_box, obb_overlap, rel_rotation
 from polysq_cli.kernels.quat import rot_apply_t
 
-SAT_EPS = 1e-12
 OCTANT_EPS = 1e-9
-
-
-@jit
-def _rel_rotation(Ri, Rj):
-    """R = Ri^T Rj (row-major) and |R| + eps."""
-    r = (Ri[0] * Rj[0] + Ri[3] * Rj[3] + Ri[6] * Rj[6],
-         Ri[0] * Rj[1] + Ri[3] * Rj[4] + Ri[6] * Rj[7],
-         Ri[0] * Rj[2] + Ri[3] * Rj[5] + Ri[6] * Rj[8],
-         Ri[1] * Rj[0] + Ri[4] * Rj[3] + Ri[7] * Rj[6],
-         Ri[1] * Rj[1] + Ri[4] * Rj[4] + Ri[7] * Rj[7],
-         Ri[1] * Rj[2] + Ri[4] * Rj[5] + Ri[7] * Rj[8],
-         Ri[2] * Rj[0] + Ri[5] * Rj[3] + Ri[8] * Rj[6],
-         Ri[2] * Rj[1] + Ri[5] * Rj[4] + Ri[8] * Rj[7],
-         Ri[2] * Rj[2] + Ri[5] * Rj[5] + Ri[8] * Rj[8])
-    a = (abs(r[0]) + SAT_EPS, abs(r[1]) + SAT_EPS, abs(r[2]) + SAT_EPS,
-         abs(r[3]) + SAT_EPS, abs(r[4]) + SAT_EPS, abs(r[5]) + SAT_EPS,
-         abs(r[6]) + SAT_EPS, abs(r[7]) + SAT_EPS, abs(r[8]) + SAT_EPS)
-    return r, a
-
-
-@jit(inline="always")
-def obb_overlap(t0, t1, t2, R, A, ea0, ea1, ea2, eb0, eb1, eb2):
-    """15-axis separating-axis test (PHYSICS.md §4). t = centre of B minus centre of A in A's
-    frame, R = R_A^T R_B and A = |R| + eps, both row-major; e = half-extents. True if the boxes
-    overlap."""
-    # Axes of A.
-    if abs(t0) > ea0 + eb0 * A[0] + eb1 * A[1] + eb2 * A[2]:
-        return False
-    if abs(t1) > ea1 + eb0 * A[3] + eb1 * A[4] + eb2 * A[5]:
-        return False
-    if abs(t2) > ea2 + eb0 * A[6] + eb1 * A[7] + eb2 * A[8]:
-        return False
-    # Axes of B.
-    if abs(t0 * R[0] + t1 * R[3] + t2 * R[6]) > ea0 * A[0] + ea1 * A[3] + ea2 * A[6] + eb0:
-        return False
-    if abs(t0 * R[1] + t1 * R[4] + t2 * R[7]) > ea0 * A[1] + ea1 * A[4] + ea2 * A[7] + eb1:
-        return False
-    if abs(t0 * R[2] + t1 * R[5] + t2 * R[8]) > ea0 * A[2] + ea1 * A[5] + ea2 * A[8] + eb2:
-        return False
-    # The nine cross axes A_i x B_j, unrolled (tuples indexed by a loop variable spill to
-    # memory).
-    if abs(t2 * R[3] - t1 * R[6]) > (ea1 * A[6] + ea2 * A[3]
-                                              + eb1 * A[2] + eb2 * A[1]):
-        return False
-    if abs(t2 * R[4] - t1 * R[7]) > (ea1 * A[7] + ea2 * A[4]
-                                              + eb2 * A[0] + eb0 * A[2]):
-        return False
-    if abs(t2 * R[5] - t1 * R[8]) > (ea1 * A[8] + ea2 * A[5]
-                                              + eb0 * A[1] + eb1 * A[0]):
-        return False
-    if abs(t0 * R[6] - t2 * R[0]) > (ea2 * A[0] + ea0 * A[6]
-                                              + eb1 * A[5] + eb2 * A[4]):
-        return False
-    if abs(t0 * R[7] - t2 * R[1]) > (ea2 * A[1] + ea0 * A[7]
-                                              + eb2 * A[3] + eb0 * A[5]):
-        return False
-    if abs(t0 * R[8] - t2 * R[2]) > (ea2 * A[2] + ea0 * A[8]
-                                              + eb0 * A[4] + eb1 * A[3]):
-        return False
-    if abs(t1 * R[0] - t0 * R[3]) > (ea0 * A[3] + ea1 * A[0]
-                                              + eb1 * A[8] + eb2 * A[7]):
-        return False
-    if abs(t1 * R[1] - t0 * R[4]) > (ea0 * A[4] + ea1 * A[1]
-                                              + eb2 * A[6] + eb0 * A[8]):
-        return False
-    if abs(t1 * R[2] - t0 * R[5]) > (ea0 * A[5] + ea1 * A[2]
-                                              + eb0 * A[7] + eb1 * A[6]):
-        return False
-    return True
 
 
 @jit(inline="always")
@@ -103,13 +34,6 @@ def _octant_box(semi, k):
 
 
 @jit
-def _body_box(semi):
-    """Local centre and half-extents of the whole body's box [-rx-, rx+] x [-ry-, ry+] x ..."""
-    return (0.5 * (semi[0] - semi[1]), 0.5 * (semi[2] - semi[3]), 0.5 * (semi[4] - semi[5]),
-            0.5 * (semi[0] + semi[1]), 0.5 * (semi[2] + semi[3]), 0.5 * (semi[4] + semi[5]))
-
-
-@jit
 def surviving_octant_pairs(Oi, Ri, semi_i, Oj, Rj, semi_j):
     """64-bit mask of octant pairs (bit 8 ki + kj) whose boxes overlap.
 
@@ -117,10 +41,10 @@ def surviving_octant_pairs(Oi, Ri, semi_i, Oj, Rj, semi_j):
     overlaps the other body's whole box: 8 + 8 tests against the body boxes select the
     candidates, and only their combinations get the pair test (instead of all 64).
     """
-    R, A = _rel_rotation(Ri, Rj)
+    R, A = rel_rotation(Ri, Rj)
     dx, dy, dz = rot_apply_t(Ri, Oj[0] - Oi[0], Oj[1] - Oi[1], Oj[2] - Oi[2])
-    fax, fay, faz, fa0, fa1, fa2 = _body_box(semi_i)
-    fbx, fby, fbz, fb0, fb1, fb2 = _body_box(semi_j)
+    fax, fay, faz, fa0, fa1, fa2 = body_box(semi_i)
+    fbx, fby, fbz, fb0, fb1, fb2 = body_box(semi_j)
     # Octant boxes of j (centres in frame i: d + R cB) against the body box of i.
     jmask = 0
     for kj in range(8):
@@ -170,7 +94,7 @@ def contact_polysq(Oi, Ri, semi_i, n1i, n2i, Oj, Rj, semi_j, n1j, n2j, warm, Xw,
                    tol, max_iter):
     """Contact of two poly-superquadrics (normalised lengths, see geom_sq).
 
-    Order: the centre-line support test (an exact no-contact certificate); Newton on the warm
+    Order: the no-contact certificates of geom_sq (body boxes, centre line); Newton on the warm
     octant pair, which ends the search when its solution passes the octant check; otherwise the
     octant-box SAT (a second certificate) and Newton per surviving octant pair, the pair holding
     the segment guess first, accepting the first solution that passes the octant check;
@@ -180,18 +104,13 @@ def contact_polysq(Oi, Ri, semi_i, n1i, n2i, Oj, Rj, semi_j, n1j, n2j, warm, Xw,
 
     Returns (status, touching, overlap, nx, ny, nz, X, mu, oct_pair, iterations, pairs_tried).
     """
-    seg = segment_guess(Oi, Ri, semi_i, n1i, n2i, Oj, Rj, semi_j, n1j, n2j)
-    dx = Oj[0] - Oi[0]
-    dy = Oj[1] - Oi[1]
-    dz = Oj[2] - Oi[2]
-    d = math.sqrt(dx * dx + dy * dy + dz * dz)
-    if d > 0.0 and support_gap(dx / d, dy / d, dz / d, Oi, Ri, semi_i, n1i, n2i, Oj, Rj, semi_j,
-                               n1j, n2j) > 0.0:
-        return CONVERGED, False, 0.0, 0.0, 0.0, 0.0, seg, 1.0, -1, 0, 0
+    if no_contact(Oi, Ri, semi_i, n1i, n2i, Oj, Rj, semi_j, n1j, n2j):
+        return CONVERGED, False, 0.0, 0.0, 0.0, 0.0, Oi, math.nan, -1, 0, 0
     iters = 0
     tried = 0
     found = -1
-    X = seg
+    X = Oi
+    seg = Oi
     mu = -1.0
     t = 2.0
     status = MAX_ITER
@@ -211,7 +130,10 @@ def contact_polysq(Oi, Ri, semi_i, n1i, n2i, Oj, Rj, semi_j, n1j, n2j, warm, Xw,
     if found < 0:
         mask = surviving_octant_pairs(Oi, Ri, semi_i, Oj, Rj, semi_j)
         if mask == 0:
-            return CONVERGED, False, 0.0, 0.0, 0.0, 0.0, seg, 1.0, -1, iters, tried
+            return CONVERGED, False, 0.0, 0.0, 0.0, 0.0, Oi, math.nan, -1, iters, tried
+        seg = segment_guess(Oi, Ri, semi_i, n1i, n2i, Oj, Rj, semi_j, n1j, n2j)
+        if tried == 0:
+            X = seg
         xi, yi, zi = rot_apply_t(Ri, seg[0] - Oi[0], seg[1] - Oi[1], seg[2] - Oi[2])
         xj, yj, zj = rot_apply_t(Rj, seg[0] - Oj[0], seg[1] - Oj[1], seg[2] - Oj[2])
         first = 8 * octant_of(xi, yi, zi) + octant_of(xj, yj, zj)

@@ -24,6 +24,7 @@ x < 0, bit 1: y < 0, bit 2: z < 0), which is also how a symmetric superquadric i
 import math
 
 from polysq_cli.kernels._jit import jit
+from polysq_cli.kernels.obb import bodies_separated
 from polysq_cli.kernels.quat import rot_apply, rot_apply_t
 from polysq_cli.kernels.shapefn import polysq_support, sq_gauge, sq_gauge_grad, sq_gauge_hess
 
@@ -448,41 +449,50 @@ def finish_contact(X, Oi, Ri, semi_i, n1i, n2i, Oj, Rj, semi_j, n1j, n2j, tol, m
 
 
 @jit
+def no_contact(Oi, Ri, semi_i, n1i, n2i, Oj, Rj, semi_j, n1j, n2j):
+    """Exact certificates of no contact, cheapest first: the boxes of the whole bodies are
+    disjoint (no transcendental functions), or the plane normal to the centre line separates the
+    support points. A separated pair returns no midway point, so it keeps no warm start."""
+    if bodies_separated(Oi, Ri, semi_i, Oj, Rj, semi_j):
+        return True
+    dx = Oj[0] - Oi[0]
+    dy = Oj[1] - Oi[1]
+    dz = Oj[2] - Oi[2]
+    d = math.sqrt(dx * dx + dy * dy + dz * dz)
+    return d > 0.0 and support_gap(dx / d, dy / d, dz / d, Oi, Ri, semi_i, n1i, n2i, Oj, Rj,
+                                   semi_j, n1j, n2j) > 0.0
+
+
+@jit
 def contact_sq(Oi, Ri, semi_i, n1i, n2i, Oj, Rj, semi_j, n1j, n2j, warm, Xw, muw, tol,
                max_iter):
     """Contact of two symmetric superquadrics (classes ELLIPSOID and SQ): one body each, no
     octant logic; ellipsoids take the integer-power branch of the shape functions.
 
-    Order: the centre-line support test (an exact no-contact certificate), Newton from the
-    warm start (history) or the segment point, Newton cold if the warm start failed, and the dual
+    Order: the no-contact certificates (``no_contact``), Newton from the warm start (history),
+    Newton cold from the segment point if there is none or it failed, and the dual
     solve if Newton failed and the last normal does not separate the bodies. All lengths are
     normalised by the caller.
 
     Returns (status, touching, overlap, nx, ny, nz, X, mu, iterations).
     """
-    dx = Oj[0] - Oi[0]
-    dy = Oj[1] - Oi[1]
-    dz = Oj[2] - Oi[2]
-    d = math.sqrt(dx * dx + dy * dy + dz * dz)
-    seg = segment_guess(Oi, Ri, semi_i, n1i, n2i, Oj, Rj, semi_j, n1j, n2j)
-    if d > 0.0 and support_gap(dx / d, dy / d, dz / d, Oi, Ri, semi_i, n1i, n2i, Oj, Rj, semi_j,
-                               n1j, n2j) > 0.0:
-        return CONVERGED, False, 0.0, 0.0, 0.0, 0.0, seg, 1.0, 0
+    if no_contact(Oi, Ri, semi_i, n1i, n2i, Oj, Rj, semi_j, n1j, n2j):
+        return CONVERGED, False, 0.0, 0.0, 0.0, 0.0, Oi, math.nan, 0
     iters = 0
     status = MAX_ITER
-    X = seg
+    X = Oi
     mu = -1.0
     t = 2.0
-    for attempt in range(2):
-        if attempt == 0 and not warm:
-            continue
-        guess = Xw if attempt == 0 else seg
-        mu0 = muw if attempt == 0 else -1.0
+    if warm:
         status, X, mu, t, it = midway_solve(Oi, Ri, semi_i, n1i, n2i, 0, Oj, Rj, semi_j, n1j,
-                                            n2j, 0, guess, mu0, tol, max_iter)
+                                            n2j, 0, Xw, muw, tol, max_iter)
         iters += it
-        if status == CONVERGED:
-            break
+    seg = X  # the segment point is only needed (and computed) when the warm start fails
+    if status != CONVERGED:
+        seg = segment_guess(Oi, Ri, semi_i, n1i, n2i, Oj, Rj, semi_j, n1j, n2j)
+        status, X, mu, t, it = midway_solve(Oi, Ri, semi_i, n1i, n2i, 0, Oj, Rj, semi_j, n1j,
+                                            n2j, 0, seg, -1.0, tol, max_iter)
+        iters += it
     if status != CONVERGED:
         sep, X, mu, t, it = rescue(X, mu, Oi, Ri, semi_i, n1i, n2i, 0, Oj, Rj, semi_j, n1j, n2j,
                                     0, seg, tol, max_iter)

@@ -19,6 +19,23 @@ from polysq_cli.kernels._jit import jit
 S_FLOOR = 1e-150
 
 
+@jit(inline="always")
+def fpow(x, e):
+    """x ** e for x >= 0: repeated squaring when e is a whole number up to 32 (blockiness
+    exponents and their differences usually are, and libm pow costs tens of ns), else pow."""
+    k = int(e)
+    if k == e and 0 <= k <= 32:
+        r = 1.0
+        b = x
+        while k:
+            if k & 1:
+                r *= b
+            b *= b
+            k >>= 1
+        return r
+    return x ** e
+
+
 @jit
 def octant_axes(x, y, z, semi):
     """(a, b, c) of the octant containing the local point: semi = (rx+, rx-, ry+, ry-, rz+, rz-)."""
@@ -36,8 +53,8 @@ def sq_gauge(x, y, z, a, b, c, n1, n2):
     w = abs(z) / c
     if n1 == 2.0 and n2 == 2.0:
         return math.sqrt(u * u + v * v + w * w)
-    S = u ** n2 + v ** n2
-    return (S ** (n1 / n2) + w ** n1) ** (1.0 / n1)
+    S = fpow(u, n2) + fpow(v, n2)
+    return (fpow(S, n1 / n2) + fpow(w, n1)) ** (1.0 / n1)
 
 
 @jit
@@ -54,16 +71,16 @@ def sq_gauge_grad(x, y, z, a, b, c, n1, n2):
         if g == 0.0:
             return 0.0, 0.0, 0.0, 0.0
         return g, u * sx / (a * g), v * sy / (b * g), w * sz / (c * g)
-    S = max(u ** n2 + v ** n2, S_FLOOR)
-    T = S ** (n1 / n2) + w ** n1
+    S = max(fpow(u, n2) + fpow(v, n2), S_FLOOR)
+    T = fpow(S, n1 / n2) + fpow(w, n1)
     if T == 0.0:
         return 0.0, 0.0, 0.0, 0.0
     g = T ** (1.0 / n1)
     # dg = T^(1/n1 - 1) * (S^(n1/n2 - 1) u^(n2-1) sx / a, ..., w^(n1-1) sz / c)
-    k = T ** (1.0 / n1 - 1.0)
-    q = S ** (n1 / n2 - 1.0)
-    return (g, k * q * u ** (n2 - 1.0) * sx / a, k * q * v ** (n2 - 1.0) * sy / b,
-            k * w ** (n1 - 1.0) * sz / c)
+    k = g / T
+    q = fpow(S, n1 / n2 - 1.0)
+    return (g, k * q * fpow(u, n2 - 1.0) * sx / a, k * q * fpow(v, n2 - 1.0) * sy / b,
+            k * fpow(w, n1 - 1.0) * sz / c)
 
 
 @jit
@@ -96,12 +113,12 @@ def sq_gauge_hess(x, y, z, a, b, c, n1, n2):
         h1 = 0.5 / g
         h2 = -0.25 / (g * T)
     else:
-        un = u ** (n2 - 2.0)
-        vn = v ** (n2 - 2.0)
-        wn = w ** (n1 - 2.0)
+        un = fpow(u, n2 - 2.0)
+        vn = fpow(v, n2 - 2.0)
+        wn = fpow(w, n1 - 2.0)
         S = max(u * u * un + v * v * vn, S_FLOOR)
         k = n1 / n2
-        Sk1 = S ** (k - 1.0)
+        Sk1 = fpow(S, k - 1.0)
         Sk2 = Sk1 / S
         T = S * Sk1 + w * w * wn
         if T == 0.0:

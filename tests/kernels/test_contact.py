@@ -195,3 +195,36 @@ def test_warm_start_gives_the_cold_answer_and_no_failures(name, si, sj):
     assert np.allclose(warm["normal"][t], cold["normal"][t], atol=1e-8)
     assert warm["iters"][t].sum() <= cold["iters"][t].sum()
     assert np.all(cold["status"] != ST_CONVERGED + 1)
+
+
+def test_body_box_certificate_agrees_with_sampled_boxes():
+    """bodies_separated says "disjoint" exactly when one of the 15 SAT axes, tested by brute
+    force on the eight corners of each whole-body box, separates them."""
+    from polysq_cli.kernels.obb import bodies_separated
+    rng = make_rng("body-box")
+    found = 0
+    for _ in range(300):
+        si = tuple(rng.uniform(0.2, 1.0, 6))
+        sj = tuple(rng.uniform(0.2, 1.0, 6))
+        Ri = random_rotation(rng)[1]
+        Rj = random_rotation(rng)[1]
+        Oj = tuple(rng.uniform(-2.5, 2.5, 3))
+        sep = bodies_separated((0.0, 0.0, 0.0), tuple(Ri.ravel()), si, Oj, tuple(Rj.ravel()), sj)
+
+        def corners(semi, R, O):
+            xs = [semi[0], -semi[1]]
+            ys = [semi[2], -semi[3]]
+            zs = [semi[4], -semi[5]]
+            c = np.array([(x, y, z) for x in xs for y in ys for z in zs])
+            return c @ R.T + np.asarray(O)
+
+        ci = corners(si, Ri, (0.0, 0.0, 0.0))
+        cj = corners(sj, Rj, Oj)
+        axes = [Ri[:, a] for a in range(3)] + [Rj[:, b] for b in range(3)]
+        axes += [np.cross(Ri[:, a], Rj[:, b]) for a in range(3) for b in range(3)]
+        apart = any(np.linalg.norm(ax) > 1e-9 and (
+            (ci @ ax).max() < (cj @ ax).min() or (cj @ ax).max() < (ci @ ax).min())
+            for ax in axes)
+        assert sep == apart
+        found += sep
+    assert 30 < found < 270

@@ -77,3 +77,12 @@ def test_support_point_at_the_poles():
     assert polysq_support(0.0, 0.0, 1.0, semi, 4.0, 4.0) == pytest.approx((0.0, 0.0, 0.5))
     assert polysq_support(0.0, 0.0, -1.0, semi, 4.0, 4.0) == pytest.approx((0.0, 0.0, -1.2))
     assert polysq_support(-1.0, 0.0, 0.0, semi, 2.0, 2.0) == pytest.approx((-0.4, 0.0, 0.0))
+
+
+@pytest.mark.parametrize("e", [0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 10.0, 32.0, 0.5, 1.2, 4.0 / 3.0,
+                               7.5, 33.0])
+def test_fpow_matches_pow(e):
+    from polysq_cli.kernels.shapefn import fpow
+    for x in (0.0, 1e-300, 1e-8, 0.3, 0.999, 1.0, 1.7):
+        ref = x ** e
+        assert fpow(x, e) == pytest.approx(ref, rel=1e-14, abs=0.0), (x, e)
