@@ -77,6 +77,7 @@ import numba
 import numpy as np
 
 from polysq_cli.kernels._jit import jit
+from polysq_cli.kernels.finite import finite
 from polysq_cli.kernels.constants import SPHERE
 from polysq_cli.kernels.geom_sq import surface_along, solve_sym3
 from polysq_cli.kernels.geom_wall import plane_contact
@@ -537,7 +538,7 @@ def _vertex_nearest(O, R, semi, n1, n2, Vx, Vy, Vz, scale, tol, max_iter):
             if phin <= (1.0 - 1e-4 * alpha) * phi:
                 break
             alpha *= 0.5
-        if not math.isfinite(phin):
+        if not finite(phin):
             break
         yx, yy, yz, lam, phi = nyx, nyy, nyz, nlam, phin
     return 1, fallback_depth, fnx, fny, fnz

@@ -23,6 +23,7 @@ import math
 import numba
 
 from polysq_cli.kernels._jit import jit
+from polysq_cli.kernels.finite import finite
 from polysq_cli.kernels.constants import (H_MU, H_OCT, H_WARM, H_X0_X, H_X0_Y, H_X0_Z,
                                           ST_CONVERGED, ST_SEPARATED, ST_SINGULAR)
 from polysq_cli.kernels.geom_polysq import contact_polysq
@@ -74,7 +75,7 @@ def _store(k, i, st, touching, ov, nx, ny, nz, X, mu, octp, it, L, Ri, origin, h
     point[k, 0] = origin[i, 0] + X[0] * L
     point[k, 1] = origin[i, 1] + X[1] * L
     point[k, 2] = origin[i, 2] + X[2] * L
-    if st == ST_CONVERGED and math.isfinite(mu):
+    if st == ST_CONVERGED and finite(mu):
         lx, ly, lz = rot_apply_t(Ri, X[0] * L, X[1] * L, X[2] * L)
         hist[k, H_X0_X] = lx
         hist[k, H_X0_Y] = ly

@@ -24,6 +24,7 @@ x < 0, bit 1: y < 0, bit 2: z < 0), which is also how a symmetric superquadric i
 import math
 
 from polysq_cli.kernels._jit import jit
+from polysq_cli.kernels.finite import finite
 from polysq_cli.kernels.obb import bodies_separated
 from polysq_cli.kernels.quat import rot_apply, rot_apply_t
 from polysq_cli.kernels.shapefn import polysq_support, sq_gauge, sq_gauge_grad, sq_gauge_hess
@@ -134,7 +135,7 @@ def solve_sym3(axx, ayy, azz, axy, axz, ayz, bx, by, bz):
     c02 = axy * ayz - axz * ayy
     det = axx * c00 + axy * c01 + axz * c02
     scale = abs(axx) + abs(ayy) + abs(azz)
-    if not (abs(det) > 1e-14 * scale * scale * scale) or not math.isfinite(det):
+    if not (abs(det) > 1e-14 * scale * scale * scale) or not finite(det):
         return False, 0.0, 0.0, 0.0
     c11 = axx * azz - axz * axz
     c12 = axy * axz - axx * ayz
@@ -199,7 +200,7 @@ def midway_solve(Oi, Ri, semi_i, n1i, n2i, oct_i, Oj, Rj, semi_j, n1j, n2j, oct_
         r1z = iz + mu * jz
         r2 = qi - qj
         gnorm = math.sqrt(ix * ix + iy * iy + iz * iz)
-        if not (math.isfinite(r1x + r1y + r1z + r2) and math.isfinite(gnorm)):
+        if not (finite(r1x + r1y + r1z + r2) and finite(gnorm)):
             return NOT_FINITE, X, mu, math.sqrt(abs(qi)), it
         if math.sqrt(r1x * r1x + r1y * r1y + r1z * r1z) <= tol * gnorm and abs(r2) <= tol * qi:
             return CONVERGED, X, mu, math.sqrt(qi), it
@@ -348,7 +349,7 @@ def dual_solve(Oi, Ri, semi_i, n1i, n2i, oct_i, Oj, Rj, semi_j, n1j, n2j, oct_j,
         gi = gauge_world(X, Oi, Ri, semi_i, n1i, n2i, oct_i)
         gj = gauge_world(X, Oj, Rj, semi_j, n1j, n2j, oct_j)
         h = gi - gj
-        if not math.isfinite(h):
+        if not finite(h):
             return NOT_FINITE, X, 1.0, gi, it
         if ok and abs(h) <= tol * max(gi, 1e-300):
             return CONVERGED, X, (1.0 - a) / a, gi, it
@@ -439,13 +440,13 @@ def finish_contact(X, Oi, Ri, semi_i, n1i, n2i, Oj, Rj, semi_j, n1j, n2j, tol, m
     """
     g, gx, gy, gz = gauge_grad_world(X, Oi, Ri, semi_i, n1i, n2i, -1)
     norm = math.sqrt(gx * gx + gy * gy + gz * gz)
-    if not (norm > 0.0 and math.isfinite(norm)):
+    if not (norm > 0.0 and finite(norm)):
         return False, 0.0, 0.0, 0.0, 0.0
     nx = gx / norm
     ny = gy / norm
     nz = gz / norm
     overlap = -support_gap(nx, ny, nz, Oi, Ri, semi_i, n1i, n2i, Oj, Rj, semi_j, n1j, n2j)
-    return math.isfinite(overlap), overlap, nx, ny, nz
+    return finite(overlap), overlap, nx, ny, nz
 
 
 @jit
@@ -499,7 +500,7 @@ def contact_sq(Oi, Ri, semi_i, n1i, n2i, Oj, Rj, semi_j, n1j, n2j, warm, Xw, muw
         iters += it
         if sep:
             return CONVERGED, False, 0.0, 0.0, 0.0, 0.0, X, mu, iters
-        status = CONVERGED if math.isfinite(t) else MAX_ITER
+        status = CONVERGED if finite(t) else MAX_ITER
         if t < 0.0:
             return MAX_ITER, False, 0.0, 0.0, 0.0, 0.0, X, mu, iters
     if t >= 1.0:
@@ -516,10 +517,10 @@ def rescue(X, mu, Oi, Ri, semi_i, n1i, n2i, oct_i, Oj, Rj, semi_j, n1j, n2j, oct
             max_iter):
     """After a failed Newton solve: prove separation along the last normal estimate, else run
     the dual solve. Returns (separated, X, mu, t, iterations); t < 0 flags a failure."""
-    if math.isfinite(X[0] + X[1] + X[2]):
+    if finite(X[0] + X[1] + X[2]):
         g, gx, gy, gz = gauge_grad_world(X, Oi, Ri, semi_i, n1i, n2i, -1)
         norm = math.sqrt(gx * gx + gy * gy + gz * gz)
-        if norm > 0.0 and math.isfinite(norm) and support_gap(
+        if norm > 0.0 and finite(norm) and support_gap(
                 gx / norm, gy / norm, gz / norm, Oi, Ri, semi_i, n1i, n2i, Oj, Rj, semi_j, n1j,
                 n2j) > 0.0:
             return True, X, mu, 2.0, 0

@@ -19,6 +19,7 @@ Material parameters come from a pair table whose columns are named in ``law_para
 import math
 
 from polysq_cli.kernels._jit import jit
+from polysq_cli.kernels.finite import finite
 from polysq_cli.kernels.constants import H_SHEAR_X, H_SHEAR_Y, H_SHEAR_Z
 from polysq_cli.kernels.law_params import (P_ALLOW_TENSION, P_C_N, P_C_T, P_CONTACT_MASS,
                                            P_ESTAR, P_MU_R, P_MU_S, P_NU)
@@ -128,7 +129,7 @@ def hertz_mindlin(delta, n, v_rel, w_rel, m_eff, m_damp, r_eff, r_i, r_j, e_star
     tan_max = 0.0
     if mu_s > 0.0 and den > 0.0:
         tan_max = mu_s * (2.0 - nu) / den * delta
-    if tan_max > 0.0 and math.isfinite(tan_max):
+    if tan_max > 0.0 and finite(tan_max):
         length = math.sqrt(sx * sx + sy * sy + sz * sz)
         if length >= tan_max:
             sliding = True
