@@ -147,15 +147,11 @@ def solve_sym3(axx, ayy, azz, axy, axz, ayz, bx, by, bz):
 
 
 @jit
-def _residual(X, mu, Oi, Ri, semi_i, n1i, n2i, oct_i, Oj, Rj, semi_j, n1j, n2j, oct_j):
-    """|r|^2 of the midway system written with q = g^2."""
-    gi, ix, iy, iz = gauge_grad_world(X, Oi, Ri, semi_i, n1i, n2i, oct_i)
-    gj, jx, jy, jz = gauge_grad_world(X, Oj, Rj, semi_j, n1j, n2j, oct_j)
-    rx = 2.0 * (gi * ix + mu * gj * jx)
-    ry = 2.0 * (gi * iy + mu * gj * jy)
-    rz = 2.0 * (gi * iz + mu * gj * jz)
-    r4 = gi * gi - gj * gj
-    return rx * rx + ry * ry + rz * rz + r4 * r4
+def _q_grad_world(X, O, R, semi, n1, n2, oct_code):
+    """q = g^2 and its world gradient 2 g grad g at X (no Hessian)."""
+    g, gx, gy, gz = gauge_grad_world(X, O, R, semi, n1, n2, oct_code)
+    t = 2.0 * g
+    return g * g, t * gx, t * gy, t * gz
 
 
 @jit
@@ -183,27 +179,28 @@ def midway_solve(Oi, Ri, semi_i, n1i, n2i, oct_i, Oj, Rj, semi_j, n1j, n2j, oct_
     """
     X = X0
     mu = mu0
+    # The residual at X comes from gradients alone, so convergence is tested before any
+    # Hessian is evaluated: a converged warm start costs two gradients, and the last iteration's
+    # line search already gives the residual that ends the solve.
+    qi, ix, iy, iz = _q_grad_world(X, Oi, Ri, semi_i, n1i, n2i, oct_i)
+    qj, jx, jy, jz = _q_grad_world(X, Oj, Rj, semi_j, n1j, n2j, oct_j)
     if not mu > 0.0:
-        gi, ix, iy, iz = gauge_grad_world(X, Oi, Ri, semi_i, n1i, n2i, oct_i)
-        gj, jx, jy, jz = gauge_grad_world(X, Oj, Rj, semi_j, n1j, n2j, oct_j)
-        nj = gj * math.sqrt(jx * jx + jy * jy + jz * jz)
-        ni = gi * math.sqrt(ix * ix + iy * iy + iz * iz)
+        nj = math.sqrt(jx * jx + jy * jy + jz * jz)
+        ni = math.sqrt(ix * ix + iy * iy + iz * iz)
         mu = ni / nj if nj > 0.0 and ni > 0.0 else 1.0
-    phi = _residual(X, mu, Oi, Ri, semi_i, n1i, n2i, oct_i, Oj, Rj, semi_j, n1j, n2j, oct_j)
     for it in range(max_iter):
-        qi, ix, iy, iz, ixx, iyy, izz, ixy, ixz, iyz = _q_world(
-            X, Oi, Ri, semi_i, n1i, n2i, oct_i)
-        qj, jx, jy, jz, jxx, jyy, jzz, jxy, jxz, jyz = _q_world(
-            X, Oj, Rj, semi_j, n1j, n2j, oct_j)
         r1x = ix + mu * jx
         r1y = iy + mu * jy
         r1z = iz + mu * jz
         r2 = qi - qj
+        phi = r1x * r1x + r1y * r1y + r1z * r1z + r2 * r2
         gnorm = math.sqrt(ix * ix + iy * iy + iz * iz)
         if not (finite(r1x + r1y + r1z + r2) and finite(gnorm)):
             return NOT_FINITE, X, mu, math.sqrt(abs(qi)), it
         if math.sqrt(r1x * r1x + r1y * r1y + r1z * r1z) <= tol * gnorm and abs(r2) <= tol * qi:
             return CONVERGED, X, mu, math.sqrt(qi), it
+        _, _, _, _, ixx, iyy, izz, ixy, ixz, iyz = _q_world(X, Oi, Ri, semi_i, n1i, n2i, oct_i)
+        _, _, _, _, jxx, jyy, jzz, jxy, jxz, jyz = _q_world(X, Oj, Rj, semi_j, n1j, n2j, oct_j)
         cx = ix - jx
         cy = iy - jy
         cz = iz - jz
@@ -254,16 +251,18 @@ def midway_solve(Oi, Ri, semi_i, n1i, n2i, oct_i, Oj, Rj, semi_j, n1j, n2j, oct_
         for _ in range(30):
             Xn = (X[0] + alpha * dx, X[1] + alpha * dy, X[2] + alpha * dz)
             mun = mu + alpha * dmu
-            phin = _residual(Xn, mun, Oi, Ri, semi_i, n1i, n2i, oct_i,
-                             Oj, Rj, semi_j, n1j, n2j, oct_j)
-            if phin <= (1.0 - 1e-4 * alpha) * phi:
+            qi, ix, iy, iz = _q_grad_world(Xn, Oi, Ri, semi_i, n1i, n2i, oct_i)
+            qj, jx, jy, jz = _q_grad_world(Xn, Oj, Rj, semi_j, n1j, n2j, oct_j)
+            ex = ix + mun * jx
+            ey = iy + mun * jy
+            ez = iz + mun * jz
+            e2 = qi - qj
+            if ex * ex + ey * ey + ez * ez + e2 * e2 <= (1.0 - 1e-4 * alpha) * phi:
                 break
             alpha *= 0.5
         X = Xn
         mu = mun
-        phi = phin
-    gi = gauge_world(X, Oi, Ri, semi_i, n1i, n2i, oct_i)
-    return MAX_ITER, X, mu, gi, max_iter
+    return MAX_ITER, X, mu, math.sqrt(abs(qi)), max_iter
 
 
 @jit
