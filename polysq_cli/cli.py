@@ -38,6 +38,7 @@ app = typer.Typer(
 )
 
 EXIT_BAD_INPUT = 2
+EXIT_GUARD = 3  # the instability guard stopped a run (see pipeline/guard.py)
 
 
 def _console() -> Console:
@@ -278,11 +279,13 @@ def run(
 
     Outputs go to OUTPUT.DIRECTORY/<case>-<hash8>/ (default runs/). A rerun skips finished
     stages, resumes an interrupted one from its checkpoint and reruns stages whose settings
-    changed.
+    changed. Exit code 3: the instability guard stopped the run (one line says why; the stage
+    folder holds guard.json and the state in guard.h5).
     """
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
     from polysq_cli.config.load import run_folder_name as folder_name
+    from polysq_cli.pipeline.guard import GuardStop
     from polysq_cli.pipeline.runner import RunError, run_case
 
     loaded = _load(case)
@@ -319,6 +322,8 @@ def run(
             results = run_case(loaded, force=force, progress=progress, log=log)
         except RunError as exc:
             _fail([str(exc)])
+        except GuardStop as exc:
+            _fail([f"guard: {exc}"], code=EXIT_GUARD)
     table = Table(title=escape(f"{loaded.name}: {folder}"))
     for col in ("stage", "result", "simulated [s]", "steps", "wall [s]", "Q* [kg/s]", "R^2"):
         table.add_column(escape(col), justify="right")
@@ -524,6 +529,51 @@ def export(
     except ReportError as exc:
         _fail([str(exc)])
     typer.echo(f"wrote {len(files)} files; open {files[-1]} in ParaView")
+
+
+@app.command("schema")
+def schema_command(
+    markdown: bool = typer.Option(False, "--markdown", help="The reference of every case and "
+                                  "sweep file field as Markdown (docs/reference/config.md)."),
+    as_json: bool = typer.Option(False, "--json", help="The JSON Schema (draft-07) of case and "
+                                 "sweep files, for editors (polysq.schema.json)."),
+    output: Optional[Path] = typer.Option(None, "--output", "-o", metavar="FILE",
+                                          help="Write to FILE instead of standard output."),
+) -> None:
+    """Print the case and sweep file reference or JSON Schema, generated from the schema that
+    `validate` and `run` use.
+
+    The JSON Schema checks a file with a `base:` key as a sweep file and any other as a case
+    file. Examples: `polysq schema --markdown --output docs/reference/config.md`,
+    `polysq schema --json --output polysq.schema.json`.
+    """
+    import os
+    import tempfile
+
+    from polysq_cli.config import reference
+
+    if markdown == as_json:
+        _fail(["give exactly one of --markdown or --json"])
+    text = reference.markdown() if markdown else reference.json_text()
+    if output is None:
+        typer.echo(text, nl=False)
+        return
+    if not output.parent.is_dir():
+        _fail([f"--output {output}: folder {output.parent} does not exist"])
+    if output.is_dir():
+        _fail([f"--output {output}: is a folder; give a file name"])
+    try:
+        fd, tmp = tempfile.mkstemp(dir=output.parent, prefix=f".{output.name}.", suffix=".tmp")
+    except OSError as exc:
+        _fail([f"--output {output}: cannot write: {exc.strerror}"])
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as fh:
+            fh.write(text)
+        os.chmod(tmp, 0o644)
+        os.replace(tmp, output)
+    except OSError as exc:
+        Path(tmp).unlink(missing_ok=True)
+        _fail([f"--output {output}: cannot write: {exc.strerror}"])
 
 
 verify_app = typer.Typer(help="Validation cases of the paper, run with the simulator's engine.",

@@ -6,6 +6,7 @@ it with its line number. Warnings are returned separately and never stop a run.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -122,6 +123,20 @@ def check_case(case: Case) -> tuple[list[Problem], list[Problem]]:
                                       st.insertion.region_bottom,
                                       "the insertion region is lower than one particle; "
                                       "use a smaller fraction"))
+            # One batch at the start and one per interval: the schedule alone must be able to
+            # insert every particle before the stage's time limit (one batch of slack covers
+            # the rounding of both times to whole steps).
+            ins = st.insertion
+            total = sum(sp.count for sp in case.species)
+            batches = 2 + int(math.floor(st.stop.max_time / ins.interval))
+            if batches * ins.batch_size < total:
+                errors.append(Problem(("stages", i, "insertion", "batch_size"), ins.batch_size,
+                                      f"at most {batches} batches (one at the start, one every "
+                                      f"insertion.interval = {ins.interval:g} s until "
+                                      f"stop.max_time = {st.stop.max_time:g} s) insert "
+                                      f"{batches * ins.batch_size} of the {total} particles; "
+                                      "raise batch_size or stop.max_time, or shorten the "
+                                      "interval"))
 
     ts = case.time_step
     if shapes and not errors:

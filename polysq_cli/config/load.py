@@ -218,7 +218,7 @@ def validation_problems(exc: ValidationError, root: type[BaseModel] = Case) -> l
             msg += " (values are SI: m, kg, s, Pa; was it given in mm or MPa?)"
         desc = _field_description(model, path)
         if desc and kind not in ("union_tag_invalid", "union_tag_not_found"):
-            msg += f" [{desc}]"
+            msg += f" ({desc})"
         if kind.startswith("union_tag"):
             msg = "stage kind must be 'packing' or 'discharge'"
             path = path + ("kind",)
@@ -331,14 +331,20 @@ def resolved(case: Case) -> dict:
     return case.model_dump(mode="json")
 
 
-def config_hash(case: Case) -> str:
-    """SHA-256 of the resolved case as sorted JSON (DESIGN.md §5)."""
-    blob = json.dumps(resolved(case), sort_keys=True, separators=(",", ":"))
+def config_hash(case: Case, *, without: tuple[str, ...] = ()) -> str:
+    """SHA-256 of the resolved case as sorted JSON (DESIGN.md §5), leaving out the top-level
+    sections named in ``without``."""
+    data = resolved(case)
+    for key in without:
+        data.pop(key, None)
+    blob = json.dumps(data, sort_keys=True, separators=(",", ":"))
     return hashlib.sha256(blob.encode()).hexdigest()
 
 
 def run_folder_name(case: Case) -> str:
-    return f"{case.name}-{config_hash(case)[:8]}"
+    """``<name>-<hash8>``. The guard's limits only decide when a run stops, never its numbers,
+    so they are left out: a rerun with a raised limit resumes in the same folder."""
+    return f"{case.name}-{config_hash(case, without=('guard',))[:8]}"
 
 
 def resolved_yaml(case: Case) -> str:

@@ -34,7 +34,22 @@ class StepStats:
     newton_failures: int = 0
     newton_iterations: int = 0
     sliding: int = 0
-    max_overlap_ratio: float = 0.0  # largest overlap / r_eq of the lighter body
+    max_overlap_ratio: float = 0.0  # largest overlap / r_eq of the smaller body
+    # Where that overlap is: particles i and j, or particle i and the wall named ``wall``.
+    worst_i: int = -1
+    worst_j: int = -1
+    worst_wall: str = ""
+
+    def note_overlap(self, ratios: np.ndarray, i: np.ndarray, j: np.ndarray | None = None,
+                     wall=None) -> None:
+        """Keep the largest of ``ratios`` (overlap / r_eq of the smaller body) and its bodies:
+        particles ``i[k]`` and ``j[k]``, or particle ``i[k]`` and the wall named ``wall(k)``."""
+        k = int(np.argmax(ratios))
+        if ratios[k] > self.max_overlap_ratio:
+            self.max_overlap_ratio = float(ratios[k])
+            self.worst_i = int(i[k])
+            self.worst_j = int(j[k]) if j is not None else -1
+            self.worst_wall = wall(k) if wall is not None else ""
 
 
 def _work(scene: Scene, name: str, shape: tuple, dtype=np.float64) -> np.ndarray:
@@ -137,9 +152,9 @@ def _particle_pairs(scene: Scene, active: np.ndarray, stats: StepStats) -> None:
     reduce_forces(c.pair_i, c.pair_j, contact_rows, force, torque_i, torque_j, p.force, p.torque)
     stats.contacts += contact_rows.size
     if contact_rows.size:
-        r_small = np.minimum(p.r_eq[c.pair_i[contact_rows]], p.r_eq[c.pair_j[contact_rows]])
-        stats.max_overlap_ratio = max(stats.max_overlap_ratio,
-                                      float((overlap[contact_rows] / r_small).max()))
+        ci = c.pair_i[contact_rows]
+        cj = c.pair_j[contact_rows]
+        stats.note_overlap(overlap[contact_rows] / np.minimum(p.r_eq[ci], p.r_eq[cj]), ci, cj)
 
 
 def _plane_contacts(scene: Scene, active: np.ndarray, stats: StepStats) -> None:
@@ -179,7 +194,8 @@ def _plane_contacts(scene: Scene, active: np.ndarray, stats: StepStats) -> None:
     wall_total = np.zeros((P, 3))
     reduce_wall_forces(wp, ww, rows, force, torque, p.force, p.torque, wall_total)
     stats.wall_contacts += k
-    stats.max_overlap_ratio = max(stats.max_overlap_ratio, float((ov / p.r_eq[wp]).max()))
+    stats.note_overlap(ov / p.r_eq[wp], wp, wall=lambda r: f"plane {int(ww[r])}")
+
 
 
 # History key of a mesh feature: kind (face, edge, vertex) above the feature index.
@@ -222,4 +238,5 @@ def _mesh_contacts(scene: Scene, active: np.ndarray, stats: StepStats) -> None:
     reduce_wall_forces(wp, ww, rows, force, torque, p.force, p.torque, wall_total)
     scene.wall_force = wall_total
     stats.wall_contacts += k
-    stats.max_overlap_ratio = max(stats.max_overlap_ratio, float((ov / p.r_eq[wp]).max()))
+    stats.note_overlap(ov / p.r_eq[wp], wp, wall=lambda r: walls.names[int(ww[r])])
+

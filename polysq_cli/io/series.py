@@ -6,6 +6,10 @@ back to the same double), integers as integers, booleans as ``True``/``False``, 
 field, so the text of a row depends on its values only: a run resumed with
 ``SeriesWriter.resume`` writes the same bytes as an uninterrupted one. Read with
 ``pandas.read_csv`` (``nan``/``inf`` are understood).
+
+Crash safety: a new file appears complete with its header (written under a temporary name, then
+``os.replace``); rows are appended one ``write`` each and flushed, so a killed writer leaves
+whole lines; ``resume`` rewrites the kept rows atomically.
 """
 
 from __future__ import annotations
@@ -61,9 +65,21 @@ class SeriesWriter:
     def __init__(self, path, columns: Sequence[str], *, flush_every: int = 1):
         self._setup(path, columns, flush_every)
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._f = open(self.path, "w", encoding="utf-8", newline="")
-        self._f.write(self._header)
-        self._f.flush()
+        # The header is written under a temporary name that then replaces the file, so a
+        # process killed here never leaves an empty series.csv behind.
+        tmp = self.path.with_name(f".{self.path.name}.{os.getpid()}.tmp")
+        try:
+            self._f = open(tmp, "w", encoding="utf-8", newline="")
+            try:
+                self._f.write(self._header)
+                self._f.flush()
+                os.replace(tmp, self.path)  # the open handle follows the file
+            except BaseException:
+                self._f.close()
+                raise
+        except BaseException:
+            tmp.unlink(missing_ok=True)
+            raise
 
     def _setup(self, path, columns, flush_every) -> None:
         self.path = Path(path)

@@ -17,15 +17,23 @@ more in index than in data). N never changes; ``status`` marks waiting and disch
 (``state.particles`` codes). Positions are mass centres; ``quat`` rotates the principal frame to
 the world, (w, x, y, z).
 
-``append`` writes the per-particle datasets first and ``time`` last, so after a crash the length
-of ``time`` bounds the complete frames; by default every frame is flushed to disk.
-``TrajectoryWriter.resume`` reopens a file and drops every frame after the checkpoint time, so a
-resumed run holds exactly the frames of an uninterrupted one.
+A new file is built under a temporary name and moved into place (``os.replace``) with its
+header and empty datasets, so ``trajectory.h5`` is never a half-written header. ``append``
+writes the per-particle datasets first and ``time`` last; by default every frame is flushed to
+disk. HDF5 writes the new lengths of the datasets in its own order when it flushes, so
+a writer killed in a flush can leave ``time`` one frame longer than ``pos`` (or the reverse): the
+complete frames are the first ``min`` of the frame datasets' lengths, which is what
+``read_trajectory`` returns and ``TrajectoryWriter.resume`` keeps.
+``TrajectoryWriter.resume`` drops every frame after the checkpoint time, so a resumed run holds
+exactly the frames of an uninterrupted one. It never changes the file in place: the kept frames
+are copied to a temporary file in the same folder, which then replaces the file (``os.replace``),
+so a resume killed half-way leaves the previous file as it was.
 """
 
 from __future__ import annotations
 
 import json
+import os
 from pathlib import Path
 
 import h5py
@@ -39,6 +47,7 @@ FORMAT_VERSION = 1
 TRAJECTORY_NAME = "trajectory.h5"
 GZIP_LEVEL = 4
 TIME_CHUNK = 1024
+_COPY_BLOCK = 64  # frames copied at a time when a resume rewrites the file
 
 #: name -> (per-particle tail shape, dtype, units); ``time`` is handled apart.
 FRAME_FIELDS = {
@@ -64,7 +73,25 @@ class TrajectoryWriter:
             raise ValueError(f"trajectory {self.path}: needs at least one particle, got {n}")
         self.flush_every = max(1, int(flush_every))
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        f = h5py.File(self.path, "w")
+        # Built under a temporary name and moved into place complete: a process killed while
+        # HDF5 writes the new file's header never leaves an unreadable trajectory.h5.
+        tmp = _temporary(self.path)
+        try:
+            f = self._new_file(tmp, static)
+            try:
+                _fsync(tmp)
+                os.replace(tmp, self.path)  # the open handle follows the file
+            except BaseException:
+                f.close()
+                raise
+        except BaseException:
+            tmp.unlink(missing_ok=True)
+            raise
+        self._attach(f)
+
+    def _new_file(self, target: Path, static: dict[str, np.ndarray]) -> h5py.File:
+        """Create an empty trajectory of ``self.n`` particles at ``target``; open, flushed."""
+        f = h5py.File(target, "w")
         try:
             a = f.attrs
             a["format"] = FORMAT
@@ -103,7 +130,7 @@ class TrajectoryWriter:
         except BaseException:
             f.close()
             raise
-        self._attach(f)
+        return f
 
     def _attach(self, f: h5py.File) -> None:
         self._f = f
@@ -117,45 +144,63 @@ class TrajectoryWriter:
                ) -> "TrajectoryWriter":
         """Reopen ``path`` for appending, keeping only the complete frames with
         time <= ``up_to_time``. ValueError naming the file when it is missing, unreadable,
-        not a trajectory or holds another number of particles."""
+        not a trajectory or holds another number of particles.
+
+        The kept frames go to a new file that atomically replaces ``path`` (see the module
+        docstring); the file's attributes and static data are carried over unchanged.
+        """
         path = Path(path)
         if not path.is_file():
             raise ValueError(f"trajectory {path} does not exist")
         try:
-            f = h5py.File(path, "r+")
+            src = h5py.File(path, "r")
         except OSError as exc:
             raise ValueError(f"trajectory {path} cannot be opened: {_one_line(exc)}") from None
+        self = cls.__new__(cls)
+        self.path = path
+        self.flush_every = max(1, int(flush_every))
+        self._f = None
+        tmp = _temporary(path)
         try:
-            if f.attrs.get("format") != FORMAT or "frames" not in f:
-                raise ValueError(f"trajectory {path} is not a polysq trajectory")
-            if f.attrs.get("format_version") != FORMAT_VERSION:
-                raise ValueError(f"trajectory {path} has format version "
-                                 f"{f.attrs.get('format_version')}, this program writes "
-                                 f"version {FORMAT_VERSION}")
-            stored_n = int(f.attrs["n_particles"])
-            if stored_n != int(n):
-                raise ValueError(f"trajectory {path} holds {stored_n} particles, this scene "
-                                 f"has {n}")
-            fr = f["frames"]
-            complete = min(fr[name].shape[0] for name in ("time", *FRAME_FIELDS))
-            times = fr["time"][:complete]
-            if np.any(np.diff(times) <= 0):
-                raise ValueError(f"trajectory {path}: frame times are not increasing")
-            keep = int(np.searchsorted(times, float(up_to_time), side="right"))
-            for name in ("time", *FRAME_FIELDS):
-                ds = fr[name]
-                ds.resize(keep, axis=0)
-            f.flush()
+            with src:
+                if src.attrs.get("format") != FORMAT or "frames" not in src:
+                    raise ValueError(f"trajectory {path} is not a polysq trajectory")
+                if src.attrs.get("format_version") != FORMAT_VERSION:
+                    raise ValueError(f"trajectory {path} has format version "
+                                     f"{src.attrs.get('format_version')}, this program writes "
+                                     f"version {FORMAT_VERSION}")
+                self.n = int(src.attrs["n_particles"])
+                if self.n != int(n):
+                    raise ValueError(f"trajectory {path} holds {self.n} particles, this scene "
+                                     f"has {n}")
+                fr = src["frames"]
+                complete = min(fr[name].shape[0] for name in ("time", *FRAME_FIELDS))
+                times = fr["time"][:complete]
+                if np.any(np.diff(times) <= 0):
+                    raise ValueError(f"trajectory {path}: frame times are not increasing")
+                keep = int(np.searchsorted(times, float(up_to_time), side="right"))
+                static = {name: _read_static(ds) for name, ds in src["static"].items()}
+                self._attach(self._new_file(tmp, static))
+                for key, value in src.attrs.items():
+                    self._f.attrs[key] = value
+                for first in range(0, keep, _COPY_BLOCK):  # bounded memory for long runs
+                    last = min(keep, first + _COPY_BLOCK)
+                    for name in ("time", *FRAME_FIELDS):
+                        ds = self._frames[name]
+                        ds.resize(last, axis=0)
+                        ds[first:last] = fr[name][first:last]
+            self._f.flush()
+            _fsync(tmp)
+            os.replace(tmp, path)  # the open handle follows the file to its new name
         except BaseException as exc:
-            f.close()
+            if self._f is not None:
+                self._f.close()
+            tmp.unlink(missing_ok=True)
             if isinstance(exc, (OSError, KeyError)):
                 raise ValueError(f"trajectory {path} is damaged: {_one_line(exc)}") from None
             raise
-        self = cls.__new__(cls)
-        self.path = path
-        self.n = stored_n
-        self.flush_every = max(1, int(flush_every))
-        self._attach(f)
+        _fsync_dir(path.parent)
+        self._last_time = float(times[keep - 1]) if keep else -np.inf
         return self
 
     @property
@@ -215,9 +260,43 @@ def _one_line(exc: BaseException) -> str:
     return text[0] if text else type(exc).__name__
 
 
+def _temporary(path: Path) -> Path:
+    """The temporary name under which ``path`` is built before it replaces ``path``."""
+    return path.with_name(f".{path.name}.{os.getpid()}.tmp")
+
+
+def _read_static(ds: h5py.Dataset) -> np.ndarray:
+    """A /static dataset as written: text as a numpy string array, the rest as stored."""
+    if h5py.check_string_dtype(ds.dtype) is not None:
+        return np.array(ds.asstr()[()], dtype=str)
+    return ds[()]
+
+
+def _fsync(path: Path) -> None:
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+def _fsync_dir(folder: Path) -> None:
+    try:
+        fd = os.open(folder, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
+
+
 def read_trajectory(path) -> dict:
     """The whole file in memory: ``{"attrs": {...}, "static": {...}, "time": (F,),
-    "pos": (F, N, 3), "quat", "vel", "omega", "status": (F, N) int8}``."""
+    "pos": (F, N, 3), "quat", "vel", "omega", "status": (F, N) int8}``, F the number of
+    complete frames."""
     path = Path(path)
     with h5py.File(path, "r") as f:
         if f.attrs.get("format") != FORMAT:
@@ -232,7 +311,9 @@ def read_trajectory(path) -> dict:
             static[name] = value
         out["static"] = static
         fr = f["frames"]
-        out["time"] = fr["time"][()]
+        # A writer killed in a flush may leave one dataset a frame longer than the others.
+        complete = min(fr[name].shape[0] for name in ("time", *FRAME_FIELDS))
+        out["time"] = fr["time"][:complete]
         for name in FRAME_FIELDS:
-            out[name] = fr[name][()]
+            out[name] = fr[name][:complete]
     return out

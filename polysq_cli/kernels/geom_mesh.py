@@ -473,7 +473,8 @@ def _vertex_nearest(O, R, semi, n1, n2, Vx, Vy, Vz, scale, tol, max_iter):
     """Nearest surface point Y of the particle to a point V inside it (local Newton).
 
     Solves Y - v - lam grad g(Y) = 0, g(Y) = 1 in the shape frame (v = R^T (V - O)), from the
-    point where the ray from v along grad g(v) leaves the body, with backtracking on the residual.
+    nearest of the points where rays from v along grad g(v) and along the six local axes leave
+    the body, with backtracking on the residual.
     Returns (status, depth, nx, ny, nz): status -1 when V is not inside (no contact), 0 converged,
     1 not converged (the ray estimate is returned); depth = |V - Y| (m); n = -grad g(Y) / |.|,
     world frame, pointing from V into the particle.
@@ -490,6 +491,18 @@ def _vertex_nearest(O, R, semi, n1, n2, Vx, Vy, Vz, scale, tol, max_iter):
         dx, dy, dz = 0.0, 0.0, 1.0
     ok, s0 = surface_along((vx, vy, vz), dx, dy, dz, _ZERO3, _IDENT, semi, n1, n2, -1, tol,
                            max_iter)
+    # The gradient ray can leave a thin body through its far side (the hemisphere's 0.01 mm
+    # sliver: 3 mm away instead of 13 um); the shortest exit along the six local axes is a
+    # start near the right face.
+    for axis in range(6):
+        ex = (1.0 if axis == 0 else -1.0 if axis == 1 else 0.0)
+        ey = (1.0 if axis == 2 else -1.0 if axis == 3 else 0.0)
+        ez = (1.0 if axis == 4 else -1.0 if axis == 5 else 0.0)
+        ok_a, s_a = surface_along((vx, vy, vz), ex, ey, ez, _ZERO3, _IDENT, semi, n1, n2, -1,
+                                  tol, max_iter)
+        if ok_a and s_a < s0:
+            s0 = s_a
+            dx, dy, dz = ex, ey, ez
     yx, yy, yz = vx + s0 * dx, vy + s0 * dy, vz + s0 * dz
     a, b, c = octant_axes(yx, yy, yz, semi)
     g, gx, gy, gz = sq_gauge_grad(yx, yy, yz, a, b, c, n1, n2)

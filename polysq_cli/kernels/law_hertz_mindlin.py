@@ -80,8 +80,10 @@ def hertz_mindlin(delta, n, v_rel, w_rel, m_eff, m_damp, r_eff, r_i, r_j, e_star
     of critical damping. At s = 0, k_t = 4 E* sqrt(R* delta) (1 - nu) / (2 - nu), Mindlin's
     8 G* sqrt(R* delta) for identical materials. When |delta_t| >= delta_t,max (Table 1's
     "<" read as ">=") the contact slides: F_t = -mu_s |F_n^e| t_bar, t_bar = delta_t / |delta_t|,
-    and the spring is truncated to length delta_t,max. mu_s = 0 (or delta_t,max not > 0) gives
-    no tangential force, a zero spring and sliding False.
+    and the spring is truncated to length delta_t,max. While sticking, the total F_t^e + F_t^d
+    is scaled down to mu_s |F_n^e| if it exceeds it (the damping alone can, for a fast slip on a
+    fresh spring) and the contact counts as sliding; the spring is kept. mu_s = 0 (or
+    delta_t,max not > 0) gives no tangential force, a zero spring and sliding False.
 
     Rolling: M_r,i = -mu_r r_i |F_n| w_rel / |w_rel|, M_r,j = +mu_r r_j |F_n| w_rel / |w_rel|,
     |F_n| the (clipped) total normal force; zero when w_rel = 0 or mu_r = 0.
@@ -157,6 +159,16 @@ def hertz_mindlin(delta, n, v_rel, w_rel, m_eff, m_damp, r_eff, r_i, r_j, e_star
                 ftx -= gt * vtx
                 fty -= gt * vty
                 ftz -= gt * vtz
+                # Coulomb bounds the whole tangential force, damping included (a stiff
+                # spring and a fast slip would otherwise give many times mu_s F_n^e).
+                f_max = mu_s * fn_e
+                ft2 = ftx * ftx + fty * fty + ftz * ftz
+                if ft2 > f_max * f_max:
+                    scale = f_max / math.sqrt(ft2)
+                    ftx *= scale
+                    fty *= scale
+                    ftz *= scale
+                    sliding = True
     else:
         sx = 0.0
         sy = 0.0

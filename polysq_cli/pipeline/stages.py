@@ -63,6 +63,7 @@ class StageWriters:
     discharge: object | None = None   # .append(dict)
     checkpoint: object | None = None  # callable(scene, counters)
     progress: object | None = None    # callable(scene, counters, text)
+    guard: object | None = None       # pipeline.guard.StateGuard (read-only checks)
     records: list = field(default_factory=list)  # discharge rows kept in memory for Q*
 
 
@@ -123,20 +124,30 @@ def _run_loop(scene: Scene, counters: Counters, writers: StageWriters, periods: 
     that continues the previous one, starts from the forces stored with the state (a second
     evaluation would advance the tangential springs twice and break bit-identical resumes).
     """
+    guard = writers.guard
+    if guard is not None:
+        periods = dict(periods, guard=guard.period)
+
+    def accumulate(sc, st):
+        counters.newton_failures += st.newton_failures
+        counters.newton_iterations += st.newton_iterations
+        if guard is not None:
+            guard.newton_failures = counters.newton_failures
+            guard.after_step(sc, st)
+
     stats = prime(scene) if scene.step == 0 else StepStats()
+    if guard is not None:
+        guard.check(scene)
     while True:
         step = scene.step
         nxt = min(((step // k) + 1) * k for k in periods.values())
-        chunk = nxt - step
-
-        def accumulate(sc, st):
-            counters.newton_failures += st.newton_failures
-            counters.newton_iterations += st.newton_iterations
-
-        stats = advance(scene, chunk, on_step=accumulate)
+        stats = advance(scene, nxt - step, on_step=accumulate)
         for kind, k in periods.items():
             if scene.step % k == 0:
-                on_event(kind, stats)
+                if kind == "guard":
+                    guard.check(scene)
+                else:
+                    on_event(kind, stats)
         if done(scene, counters):
             if scene.step % periods["frame"]:
                 _frame(scene, writers)  # the last frame is the final state

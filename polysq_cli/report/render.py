@@ -147,8 +147,11 @@ class StageTrajectory:
                 if f.attrs.get("format") != FORMAT:
                     raise ReportError(f"{self.path} is not a polysq trajectory")
                 fr = f["frames"]
-                # A crash may leave per-particle datasets one frame longer than ``time``.
-                self.time = fr["time"][()]
+                # A writer killed in a flush may leave any frame dataset one frame longer than
+                # the others (io.trajectory): only the frames all of them hold are complete.
+                complete = min(fr[name].shape[0] for name in ("time", "pos", "quat", "vel",
+                                                                 "status"))
+                self.time = fr["time"][:complete]
                 self.static = {name: ds[()] for name, ds in f["static"].items()}
         except (OSError, KeyError) as exc:
             raise ReportError(f"{self.path} cannot be read: {_one_line(exc)}") from None

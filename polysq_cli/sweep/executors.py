@@ -10,14 +10,24 @@ lost dask worker only costs the time its case had run.
 
 ``sweep.json`` in the sweep folder is rewritten atomically by the coordinating process whenever
 a case changes state: pending -> running -> done | failed.
+
+Interrupts: while ``run_local`` or ``run_dask`` runs in the main thread, SIGTERM is handled like
+Ctrl-C (SIGINT): both raise ``KeyboardInterrupt`` (SIGTERM as its subclass ``Terminated``), the
+running case processes are stopped and waited for (no orphans), the running cases are marked
+pending in sweep.json, and the exception goes on to the caller; ``polysq sweep`` then says how
+to resume and exits with code 130 for either signal. A rerun resumes the stopped cases from
+their checkpoints.
 """
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
+import signal
 import subprocess
 import sys
+import threading
 import time
 from concurrent.futures import FIRST_COMPLETED, ThreadPoolExecutor, wait
 from dataclasses import dataclass, field
@@ -64,12 +74,69 @@ def finished_summary(folder: Path, case) -> dict | None:
 
 #: Case processes started by this process and still running (stopped on an interrupt).
 _LIVE: set[subprocess.Popen] = set()
+#: Guards _LIVE and _STOPPING, so that no case process starts after an interrupt stopped the rest.
+_LIVE_LOCK = threading.Lock()
+_STOPPING = threading.Event()
+
+#: Seconds a stopped case process gets to exit before it is killed.
+STOP_GRACE_S = 10.0
 
 
-def stop_case_processes() -> None:
-    """Terminate the running case processes; their checkpoints let a rerun resume them."""
-    for proc in list(_LIVE):
-        proc.terminate()
+class Terminated(KeyboardInterrupt):
+    """SIGTERM received while a sweep runs; handled like Ctrl-C (see the module docstring)."""
+
+
+def stop_case_processes(grace: float = STOP_GRACE_S) -> None:
+    """Terminate the running case processes and wait for them (killing any still alive after
+    ``grace`` s); no case process starts afterwards. Their checkpoints let a rerun resume them.
+    """
+    with _LIVE_LOCK:
+        _STOPPING.set()
+        procs = list(_LIVE)
+    for proc in procs:
+        with contextlib.suppress(OSError):
+            proc.terminate()
+    deadline = time.monotonic() + grace
+    for proc in procs:
+        try:
+            proc.wait(timeout=max(0.0, deadline - time.monotonic()))
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+
+
+@contextlib.contextmanager
+def _interruptible():
+    """SIGTERM raises ``Terminated`` (a KeyboardInterrupt) in the main thread while the block
+    runs; elsewhere (a worker thread) nothing changes. Case processes may start again."""
+    _STOPPING.clear()
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def on_term(signum, frame):
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)  # a second SIGTERM must not cut the clean-up
+        raise Terminated(f"signal {signum}")
+
+    previous = signal.signal(signal.SIGTERM, on_term)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+@contextlib.contextmanager
+def _uninterrupted():
+    """SIGINT and SIGTERM ignored (in the main thread) while an interrupt is cleaned up."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    saved = {sig: signal.signal(sig, signal.SIG_IGN) for sig in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield
+    finally:
+        for sig, handler in saved.items():
+            signal.signal(sig, handler)
 
 
 def run_case_process(case_file: str, run_folder: str, log_file: str, threads: int) -> dict:
@@ -85,13 +152,19 @@ def run_case_process(case_file: str, run_folder: str, log_file: str, threads: in
     try:
         log.parent.mkdir(parents=True, exist_ok=True)
         with open(log, "w") as err:
-            proc = subprocess.Popen([sys.executable, "-m", "polysq_cli", "run", case_file,
-                                     "--quiet"], stdout=subprocess.DEVNULL, stderr=err, env=env)
-            _LIVE.add(proc)
+            with _LIVE_LOCK:
+                if _STOPPING.is_set():  # interrupted before this case could start
+                    return dict(status=PENDING, error="interrupted; rerun the sweep to run it",
+                                wall_time_s=0.0)
+                proc = subprocess.Popen([sys.executable, "-m", "polysq_cli", "run", case_file,
+                                         "--quiet"], stdout=subprocess.DEVNULL, stderr=err,
+                                        env=env)
+                _LIVE.add(proc)
             try:
                 proc.wait()
             finally:
-                _LIVE.discard(proc)
+                with _LIVE_LOCK:
+                    _LIVE.discard(proc)
         wall = time.perf_counter() - started
         if proc.returncode == 0:
             summary = {}
@@ -187,7 +260,7 @@ def run_local(state: SweepState, jobs: int, threads: int,
               on_change: Callable[[SweepState], None] = lambda s: None) -> SweepState:
     """Run the pending cases, ``jobs`` at a time, each with ``threads`` numba threads."""
     todo = [c for c in state.cases if c.status != DONE]
-    with ThreadPoolExecutor(max_workers=max(1, jobs)) as pool:
+    with _interruptible(), ThreadPoolExecutor(max_workers=max(1, jobs)) as pool:
         running: dict = {}
         try:
             while todo or running:
@@ -204,12 +277,13 @@ def run_local(state: SweepState, jobs: int, threads: int,
                     state.write()
                 on_change(state)
         except BaseException:
-            stop_case_processes()
-            for cs in running.values():
-                cs.status, cs.error = PENDING, "interrupted; rerun the sweep to resume it"
-            for cs in todo:
-                cs.status = PENDING
-            state.write()
+            with _uninterrupted():
+                stop_case_processes()
+                for cs in running.values():
+                    cs.status, cs.error = PENDING, "interrupted; rerun the sweep to resume it"
+                for cs in todo:
+                    cs.status = PENDING
+                state.write()
             raise
     return state
 
@@ -220,7 +294,7 @@ def run_dask(state: SweepState, address: str, threads: int,
     from distributed import Client, as_completed
 
     todo = [c for c in state.cases if c.status != DONE]
-    with Client(address, timeout="10s") as client:
+    with _interruptible(), Client(address, timeout="10s") as client:
         futures = {}
         for cs in todo:
             fut = client.submit(run_case_process, *_task_args(state, cs, threads), pure=False,
@@ -240,10 +314,11 @@ def run_dask(state: SweepState, address: str, threads: int,
                 state.write()
                 on_change(state)
         except BaseException:
-            for cs in futures.values():
-                if cs.status == RUNNING:
-                    cs.status, cs.error = PENDING, "interrupted; rerun the sweep to resume it"
-            state.write()
-            client.cancel(list(futures))
+            with _uninterrupted():
+                for cs in futures.values():
+                    if cs.status == RUNNING:
+                        cs.status, cs.error = PENDING, "interrupted; rerun the sweep to resume it"
+                state.write()
+                client.cancel(list(futures))
             raise
     return state

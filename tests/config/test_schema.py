@@ -67,7 +67,11 @@ def test_minimal_case_fills_defaults_and_hash_is_stable():
     assert config_hash(resolved) == config_hash(case)
     changed, _ = parse_case(MINIMAL.replace("count: 10", "count: 11"))
     assert config_hash(changed) != config_hash(case)
-    assert run_folder_name(case) == f"tiny-{config_hash(case)[:8]}"
+    assert run_folder_name(case) == f"tiny-{config_hash(case, without=('guard',))[:8]}"
+    # The guard's limits decide when a run stops, not its numbers: same folder.
+    guarded, _ = parse_case(MINIMAL + "\nguard: {max_overlap: 0.3}\n")
+    assert config_hash(guarded) != config_hash(case)
+    assert run_folder_name(guarded) == run_folder_name(case)
 
 
 def test_rayleigh_time_step_physics_md_section_6():

@@ -1,0 +1,163 @@
+"""Instability guard (``guard:`` in a case file): stop a run whose state has gone unphysical.
+
+Checked while a stage runs, without changing it (the guard only reads the state, so a guarded run
+gives the same numbers as an unguarded one):
+
+* every step, the largest overlap of the force evaluation, against ``max_overlap`` × d_eq of the
+  smaller body (the force evaluation reports it anyway, so this costs one comparison);
+* every step, a NaN or Inf in the velocities (two sums), which would otherwise first surface as
+  an error of the next neighbour search;
+* every ``check_interval``, one pass over the particles (``kernels.guard.scan_state``): a NaN or
+  Inf anywhere in the state, a mass centre outside the wall meshes' bounding box widened by
+  ``domain_margin`` bounding radii or more than a bounding radius behind an infinite plane wall
+  (a particle through a wall), and a speed above ``max_speed`` (runaway kinetic energy).
+
+A stop raises ``GuardStop`` with a one-line diagnosis naming the stage, step, time, particles and
+the likely cause; the runner writes a diagnostic checkpoint and the CLI exits with code 3.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from polysq_cli.kernels.guard import GUARD_ESCAPED, GUARD_NOT_FINITE, GUARD_TOO_FAST, scan_state
+from polysq_cli.pipeline.stages import every
+from polysq_cli.state.particles import ACTIVE
+
+# A time step above this fraction of the Rayleigh step is named as the likely cause.
+RAYLEIGH_SUSPECT = 0.5
+# The fraction suggested instead (the tested default is 0.15).
+RAYLEIGH_SUGGEST = 0.2
+
+
+class GuardStop(Exception):
+    """The guard stopped the run; ``str()`` is the one-line diagnosis, ``details`` its data."""
+
+    def __init__(self, message: str, details: dict):
+        super().__init__(message)
+        self.details = details
+
+
+@dataclass
+class StateGuard:
+    stage: str
+    dt: float
+    rayleigh_step: float
+    max_overlap_ratio: float   # overlap / r_eq of the smaller body (2 x the d_eq fraction)
+    max_speed: float           # m/s
+    lo: np.ndarray             # (3,) allowed box of mass centres, m
+    hi: np.ndarray
+    period: int                # steps between scans
+    newton_failures: int = 0   # of the stage so far (set by the stage loop)
+
+    @classmethod
+    def for_stage(cls, settings, scene, stage: str, rayleigh_step: float,
+                  floor: float | None = None, fall_time: float = 0.0) -> "StateGuard | None":
+        """The guard of one stage, or None when ``settings.enabled`` is false. In a discharge,
+        particles fall below the walls until the next count removes those below ``floor`` (m),
+        every ``fall_time`` (s): the allowed box then reaches that far down."""
+        if not settings.enabled:
+            return None
+        r = float(scene.shapes.r_bound.max()) if scene.shapes.r_bound.size else 0.0
+        margin = settings.domain_margin * r
+        if scene.walls is not None and scene.walls.vertices.shape[0]:
+            lo = scene.walls.vertices.min(axis=0) - margin
+            hi = scene.walls.vertices.max(axis=0) + margin
+        else:
+            lo = np.full(3, -np.inf)
+            hi = np.full(3, np.inf)
+        max_speed = settings.max_speed
+        if max_speed is None:
+            height = float(hi[2] - lo[2]) if np.isfinite(hi[2] - lo[2]) else 1.0
+            g = float(np.linalg.norm(scene.gravity))
+            wall_speed = float(np.abs(scene.walls.velocity).max()) \
+                if scene.walls is not None and scene.walls.velocity.size else 0.0
+            max_speed = max(3.0 * (math.sqrt(2.0 * g * height) + wall_speed), 1.0)
+        if floor is not None:
+            lo[2] = min(lo[2], floor - max_speed * fall_time - margin)
+        return cls(stage, scene.dt, rayleigh_step, 2.0 * settings.max_overlap, max_speed,
+                   lo, hi, every(settings.check_interval, scene.dt))
+
+    # ------------------------------------------------------------------ checks
+    def after_step(self, scene, stats) -> None:
+        """The per-step checks: a NaN or Inf that reached the velocities (two sums; the next
+        step's neighbour search would fail on it before any periodic scan), and the largest
+        overlap of the step's force evaluation (``stats``)."""
+        p = scene.particles
+        if not math.isfinite(float(p.vel.sum()) + float(p.angmom.sum())):
+            self.check(scene)
+        if stats.max_overlap_ratio > self.max_overlap_ratio:
+            share = 0.5 * stats.max_overlap_ratio
+            if stats.worst_j >= 0:
+                what = f"particles {stats.worst_i} and {stats.worst_j} overlap"
+                ids = [stats.worst_i, stats.worst_j]
+            else:
+                what = f"particle {stats.worst_i} overlaps wall '{stats.worst_wall}'"
+                ids = [stats.worst_i]
+            self._stop(scene, "overlap", f"{what} by {share:.0%} of d_eq (guard.max_overlap = "
+                                         f"{0.5 * self.max_overlap_ratio:.3g})", ids,
+                       overlap_fraction=share)
+
+    def check(self, scene) -> None:
+        """The periodic scan: non-finite state, escaped particles, runaway speeds."""
+        p = scene.particles
+        active = p.status == ACTIVE
+        code, k, value, fastest, top = scan_state(p.pos, p.vel, p.quat, p.angmom, active,
+                                                  self.lo, self.hi, self.max_speed)
+        if code == GUARD_NOT_FINITE:
+            self._stop(scene, "not finite", f"particle {k} has a non-finite position, velocity "
+                                            "or orientation", [k])
+        if code == GUARD_ESCAPED:
+            d = int(value)
+            axis = "xyz"[d]
+            self._stop(scene, "escaped",
+                       f"particle {k} left the walls' box ({axis} = {p.pos[k, d]:.4g} m, allowed "
+                       f"{self.lo[d]:.4g} to {self.hi[d]:.4g} m): it went through a wall", [k])
+        self._check_planes(scene, active)
+        if code == GUARD_TOO_FAST:
+            self._stop(scene, "too fast", f"particle {k} moves at {top:.3g} m/s "
+                                          f"(guard.max_speed = {self.max_speed:.3g} m/s): "
+                                          "runaway kinetic energy", [k], speed=top)
+
+    def _check_planes(self, scene, active) -> None:
+        """Infinite plane walls have no box: a mass centre more than a bounding radius behind
+        an active plane went through it."""
+        pl = scene.planes
+        if not pl.point.shape[0] or not active.any():
+            return
+        p = scene.particles
+        rows = np.flatnonzero(active)
+        depth = np.einsum("kpd,pd->kp", p.pos[rows, None, :] - pl.point[None], pl.normal)
+        depth = np.where(pl.active[None], depth, np.inf)
+        reach = scene.shapes.r_bound[p.shape_id[rows]][:, None]
+        behind = depth < -reach
+        if behind.any():
+            k, w = np.argwhere(behind)[0]
+            self._stop(scene, "escaped", f"particle {rows[k]} is {-depth[k, w]:.3g} m behind "
+                                         f"plane wall {w}: it went through the wall", [rows[k]])
+
+    # ------------------------------------------------------------------ diagnosis
+    def likely_cause(self) -> str:
+        ratio = self.dt / self.rayleigh_step if self.rayleigh_step > 0 else math.inf
+        if ratio > RAYLEIGH_SUSPECT:
+            return (f"likely cause: time step {self.dt:.2g} s is {ratio:.2g} x the Rayleigh step "
+                    f"{self.rayleigh_step:.2g} s; try time_step.rayleigh_fraction <= "
+                    f"{RAYLEIGH_SUGGEST} (dt <= {RAYLEIGH_SUGGEST * self.rayleigh_step:.2g} s)")
+        if self.newton_failures:
+            return (f"likely cause: {self.newton_failures} contact solves did not converge; try "
+                    "a smaller time step or a larger solver.newton_max_iterations")
+        return (f"the time step is {ratio:.2g} x the Rayleigh step; check the materials "
+                "(youngs_modulus, restitution) and the shapes, or raise the guard limit if this "
+                "state is intended")
+
+    def _stop(self, scene, kind: str, what: str, ids: list[int], **extra) -> None:
+        message = (f"{self.stage}: step {scene.step} (t = {scene.time:.6g} s): {what}; "
+                   f"{self.likely_cause()}")
+        details = dict(stage=self.stage, kind=kind, step=int(scene.step),
+                       time_s=float(scene.time), particles=[int(i) for i in ids],
+                       dt_s=self.dt, rayleigh_step_s=self.rayleigh_step,
+                       newton_failures=self.newton_failures, message=message, **extra)
+        raise GuardStop(message, details)

@@ -1,0 +1,210 @@
+"""The instability guard: it stops unstable runs with a one-line diagnosis and exit code 3, leaves a
+diagnostic checkpoint, and never changes a stable run."""
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pandas as pd
+import pytest
+import yaml
+
+from polysq_cli.config import load_case
+from polysq_cli.config.derive import case_rayleigh_time_step
+from polysq_cli.engine.forces import StepStats
+from polysq_cli.engine.scene import scene_from_case
+from polysq_cli.kernels.guard import (GUARD_ESCAPED, GUARD_NOT_FINITE, GUARD_OK, GUARD_TOO_FAST,
+                                      scan_state)
+from polysq_cli.pipeline.guard import GuardStop, StateGuard
+from polysq_cli.pipeline.runner import run_case, stage_hashes
+from polysq_cli.state.particles import ACTIVE
+
+ROOT = Path(__file__).resolve().parents[2]
+TINY = ROOT / "tests" / "data" / "tiny_spheres.yaml"
+
+
+def short_case(tmp_path, name="g.yaml", **edits):
+    """The tiny case, packing only, 0.08 s at most, written under tmp_path."""
+    data = yaml.safe_load(TINY.read_text())
+    data["output"]["directory"] = str(tmp_path / "runs")
+    data["stages"] = data["stages"][:1]
+    data["stages"][0]["stop"]["max_time"] = 0.08
+    for key, value in edits.items():
+        data[key] = value
+    path = tmp_path / name
+    path.write_text(yaml.safe_dump(data))
+    return path
+
+
+def reference_scan(pos, vel, quat, angmom, active, lo, hi, vmax):
+    """The scan in numpy: first non-finite row, else first escaped row, else the fastest."""
+    state = np.concatenate([pos, vel, quat, angmom], axis=1)
+    rows = np.flatnonzero(active)
+    bad = rows[~np.isfinite(state[rows]).all(axis=1)]
+    if bad.size:
+        return GUARD_NOT_FINITE, bad[0]
+    out = rows[((pos[rows] < lo) | (pos[rows] > hi)).any(axis=1)]
+    if out.size:
+        return GUARD_ESCAPED, out[0]
+    speed = np.linalg.norm(vel[rows], axis=1)
+    if speed.size and speed.max() > vmax:
+        return GUARD_TOO_FAST, rows[np.argmax(speed)]
+    return GUARD_OK, -1
+
+
+def test_scan_matches_a_numpy_reference():
+    rng = np.random.default_rng(5)
+    lo = np.array([-1.0, -1.0, 0.0])
+    hi = np.array([1.0, 1.0, 2.0])
+    for trial in range(200):
+        n = int(rng.integers(1, 40))
+        pos = rng.uniform(-0.9, 0.9, (n, 3)) + [0, 0, 1]
+        vel = rng.normal(0, 1, (n, 3))
+        quat = rng.normal(size=(n, 4))
+        angmom = rng.normal(size=(n, 3))
+        active = rng.random(n) < 0.8
+        for _ in range(int(rng.integers(0, 3))):
+            k = int(rng.integers(n))
+            kind = rng.integers(4)
+            if kind == 0:
+                pos[k, rng.integers(3)] = np.nan
+            elif kind == 1:
+                angmom[k, rng.integers(3)] = np.inf
+            elif kind == 2:
+                pos[k, rng.integers(3)] += rng.choice([-3.0, 3.0])
+            else:
+                vel[k] *= 20.0
+        code, k, value, fastest, top = scan_state(pos, vel, quat, angmom, active, lo, hi, 4.0)
+        ref_code, ref_k = reference_scan(pos, vel, quat, angmom, active, lo, hi, 4.0)
+        assert (code, k) == (ref_code, ref_k), trial
+
+
+@pytest.fixture(scope="module")
+def tiny_scene(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("guard")
+    case, _ = load_case(short_case(tmp))
+    return case, scene_from_case(case)
+
+
+def settled_copy(case, scene):
+    """The tiny scene with every particle active at rest on a lattice inside the container."""
+    p = scene.particles
+    c = case.geometry.container
+    k = np.arange(p.n)
+    p.pos[:] = np.stack([(k % 5 - 2) * 0.005, (k // 5 % 5 - 2) * 0.005,
+                         c.height * 0.5 + (k // 25) * 0.005], axis=1)
+    p.vel[:] = 0.0
+    p.status[:] = ACTIVE
+    return scene
+
+
+def guard_of(case, scene):
+    return StateGuard.for_stage(case.guard, scene, "packing", case_rayleigh_time_step(case))
+
+
+def test_guard_names_non_finite_escaped_and_fast_particles(tiny_scene):
+    case, scene = tiny_scene
+    scene = settled_copy(case, scene)
+    guard = guard_of(case, scene)
+    guard.check(scene)  # a quiet bed passes
+    p = scene.particles
+    p.vel[7, 1] = np.nan
+    with pytest.raises(GuardStop, match=r"packing: step \d+ .*particle 7 has a non-finite"):
+        guard.check(scene)
+    p.vel[7, 1] = 0.0
+    p.pos[11, 0] = 0.5  # far outside the 30 mm container
+    with pytest.raises(GuardStop, match=r"particle 11 left the walls' box \(x = 0.5 m.*through a"
+                                         r" wall"):
+        guard.check(scene)
+    p.pos[11, 0] = 0.0
+    p.vel[3] = (0.0, 0.0, -2.0 * guard.max_speed)
+    with pytest.raises(GuardStop, match=r"particle 3 moves at .* m/s .*runaway kinetic energy"):
+        guard.check(scene)
+
+
+def test_overlap_limit_and_likely_cause(tiny_scene):
+    case, scene = tiny_scene
+    guard = guard_of(case, scene)
+    stats = StepStats()
+    stats.note_overlap(np.array([0.05, 0.15]), np.array([1, 4]), np.array([2, 9]))
+    guard.after_step(scene, stats)  # 7.5 % of d_eq < 10 %
+    stats.note_overlap(np.array([0.3]), np.array([5]), wall=lambda k: "hopper")
+    with pytest.raises(GuardStop) as err:
+        guard.after_step(scene, stats)
+    assert "particle 5 overlaps wall 'hopper' by 15% of d_eq" in str(err.value)
+    assert err.value.details["particles"] == [5]
+    ratio = scene.dt / case_rayleigh_time_step(case)
+    assert f"{ratio:.2g} x the Rayleigh step" in str(err.value)
+    guard.dt = 2.0 * guard.rayleigh_step
+    assert "likely cause: time step" in guard.likely_cause()
+    guard.dt = 0.1 * guard.rayleigh_step
+    guard.newton_failures = 4
+    assert "4 contact solves did not converge" in guard.likely_cause()
+
+
+def test_too_large_a_time_step_stops_with_exit_code_3(tmp_path):
+    path = short_case(tmp_path, time_step={"dt": 8e-5})
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    out = subprocess.run([sys.executable, "-m", "polysq_cli", "run", str(path), "--quiet"],
+                         cwd=tmp_path, env=env, capture_output=True, text=True, timeout=300)
+    assert out.returncode == 3, out.stderr
+    lines = [x for x in out.stderr.splitlines() if not x.startswith("warning:")]
+    assert len(lines) == 1 and "Traceback" not in out.stderr
+    assert lines[0].startswith("guard: packing: step ")
+    assert "x the Rayleigh step" in lines[0] and "rayleigh_fraction <=" in lines[0]
+    sdir = next((tmp_path / "runs").iterdir()) / "01_packing"
+    details = json.loads((sdir / "guard.json").read_text())
+    assert details["message"] in lines[0] and details["particles"]
+    with h5py.File(sdir / "guard.h5") as f:
+        assert int(f.attrs["step"]) == details["step"]
+    assert not (sdir / "done.json").exists()
+    # The series and trajectory written up to the stop are complete files.
+    assert len(pd.read_csv(sdir / "series.csv")) > 0
+    with h5py.File(sdir / "trajectory.h5") as f:
+        assert f["frames"]["time"].shape[0] >= 1
+
+
+def test_the_guard_never_changes_a_stable_run(tmp_path):
+    (tmp_path / "on").mkdir()
+    (tmp_path / "off").mkdir()
+    on, _ = load_case(short_case(tmp_path / "on", "on.yaml"))
+    off, _ = load_case(short_case(tmp_path / "off", "off.yaml", guard={"enabled": False}))
+    assert stage_hashes(on) == stage_hashes(off)  # guard settings are not physics
+    run_case(on)
+    run_case(off)
+    (a,) = (tmp_path / "on" / "runs").iterdir()
+    (b,) = (tmp_path / "off" / "runs").iterdir()
+    assert (a / "01_packing" / "series.csv").read_bytes() == \
+        (b / "01_packing" / "series.csv").read_bytes()
+    with h5py.File(a / "01_packing" / "final.h5") as fa, \
+            h5py.File(b / "01_packing" / "final.h5") as fb:
+        for key in ("pos", "vel", "quat", "angmom"):
+            assert np.array_equal(fa["particles"][key][:], fb["particles"][key][:])
+
+
+def test_plane_walls_and_a_nan_velocity_are_caught(tiny_scene):
+    """Scenes of infinite planes have no wall box: a centre behind a plane is an escape. A NaN
+    velocity is caught by the per-step check, before the next neighbour search."""
+    from polysq_cli.engine.scene import Planes
+    case, scene = tiny_scene
+    scene = settled_copy(case, scene)
+    walls, planes = scene.walls, scene.planes
+    try:
+        scene.walls = None
+        scene.planes = Planes.of([(0.0, 0.0, 0.0)], [(0.0, 0.0, 1.0)])
+        guard = guard_of(case, scene)
+        guard.check(scene)
+        scene.particles.pos[9, 2] = -0.01
+        with pytest.raises(GuardStop, match=r"particle 9 is 0.01 m behind plane wall 0"):
+            guard.check(scene)
+        scene.particles.pos[9, 2] = 0.02
+        scene.particles.angmom[4, 0] = np.inf
+        with pytest.raises(GuardStop, match="particle 4 has a non-finite"):
+            guard.after_step(scene, StepStats())
+    finally:
+        scene.walls, scene.planes = walls, planes
+        scene.particles.angmom[4, 0] = 0.0
