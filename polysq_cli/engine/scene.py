@@ -128,7 +128,7 @@ class Scene:
     dt: float
     gravity: np.ndarray
     skin: float
-    newton_tol: float = 1e-12
+    newton_tol: float = 1e-8  # the case-file default (config.schema.Solver)
     newton_max_iter: int = 50
     contacts: ContactState = field(default_factory=ContactState)
     time: float = 0.0
