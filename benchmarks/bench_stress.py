@@ -376,7 +376,12 @@ def run_steps(scene: Scene, steps: int, row: Row, guard: StateGuard | None,
         done = 0
         while done < steps:
             n = min(chunk, steps - done)
-            advance(scene, n, on_step=mon)
+            try:
+                advance(scene, n, on_step=mon)
+            except ValueError:  # as the stage loop: a non-finite state stops with a diagnosis
+                if guard is not None:
+                    guard.check(scene)
+                raise
             done += n
             if after_chunk is not None:
                 after_chunk(scene, mon)

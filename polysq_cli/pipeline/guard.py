@@ -5,8 +5,8 @@ gives the same numbers as an unguarded one):
 
 * every step, the largest overlap of the force evaluation, against ``max_overlap`` × d_eq of the
   smaller body (the force evaluation reports it anyway, so this costs one comparison);
-* every step, a NaN or Inf in the velocities (two sums), which would otherwise first surface as
-  an error of the next neighbour search;
+* when a step fails with ValueError (a NaN position makes the neighbour search refuse its
+  input within one step), the scan below, so the run stops with a diagnosis, not a traceback;
 * every ``check_interval``, one pass over the particles (``kernels.guard.scan_state``): a NaN or
   Inf anywhere in the state, a mass centre outside the wall meshes' bounding box widened by
   ``domain_margin`` bounding radii or more than a bounding radius behind an infinite plane wall
@@ -83,12 +83,7 @@ class StateGuard:
 
     # ------------------------------------------------------------------ checks
     def after_step(self, scene, stats) -> None:
-        """The per-step checks: a NaN or Inf that reached the velocities (two sums; the next
-        step's neighbour search would fail on it before any periodic scan), and the largest
-        overlap of the step's force evaluation (``stats``)."""
-        p = scene.particles
-        if not math.isfinite(float(p.vel.sum()) + float(p.angmom.sum())):
-            self.check(scene)
+        """The per-step check: the largest overlap of the step's force evaluation (``stats``)."""
         if stats.max_overlap_ratio > self.max_overlap_ratio:
             share = 0.5 * stats.max_overlap_ratio
             if stats.worst_j >= 0:

@@ -141,7 +141,12 @@ def _run_loop(scene: Scene, counters: Counters, writers: StageWriters, periods: 
     while True:
         step = scene.step
         nxt = min(((step // k) + 1) * k for k in periods.values())
-        stats = advance(scene, nxt - step, on_step=accumulate)
+        try:
+            stats = advance(scene, nxt - step, on_step=accumulate)
+        except ValueError:
+            if guard is not None:
+                guard.check(scene)  # a non-finite state raises GuardStop with a diagnosis
+            raise
         for kind, k in periods.items():
             if scene.step % k == 0:
                 if kind == "guard":

@@ -187,8 +187,8 @@ def test_the_guard_never_changes_a_stable_run(tmp_path):
 
 
 def test_plane_walls_and_a_nan_velocity_are_caught(tiny_scene):
-    """Scenes of infinite planes have no wall box: a centre behind a plane is an escape. A NaN
-    velocity is caught by the per-step check, before the next neighbour search."""
+    """Scenes of infinite planes have no wall box: a centre behind a plane is an escape; a NaN
+    angular momentum (which leaves a sphere's position finite) is caught by the scan."""
     from polysq_cli.engine.scene import Planes
     case, scene = tiny_scene
     scene = settled_copy(case, scene)
@@ -204,7 +204,7 @@ def test_plane_walls_and_a_nan_velocity_are_caught(tiny_scene):
         scene.particles.pos[9, 2] = 0.02
         scene.particles.angmom[4, 0] = np.inf
         with pytest.raises(GuardStop, match="particle 4 has a non-finite"):
-            guard.after_step(scene, StepStats())
+            guard.check(scene)
     finally:
         scene.walls, scene.planes = walls, planes
         scene.particles.angmom[4, 0] = 0.0

@@ -1,0 +1,66 @@
+"""Cost of the instability guard (issue 8: < 3 % of the step time).
+
+    .venv/bin/python benchmarks/bench_guard.py [--particles 1500] [--shapes sphere,pebble]
+
+A settled bed (benchmarks/bench_throughput.py) is advanced in blocks of steps from copies of the
+same state, with and without the guard as the stage loop runs it: ``after_step`` after every step and ``check``
+every ``check_interval`` (default Guard settings; the walls are the bed's planes). Both variants
+have a per-step callback (the stage loop always has one for its counters). Reported: the best
+block time per step of each, and the guard's share. One thread.
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import time
+
+import numba
+
+from bench_throughput import bed, rayleigh_step, settle
+from polysq_cli.config.schema import Guard
+from polysq_cli.engine.step import advance
+from polysq_cli.pipeline.guard import StateGuard
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--particles", type=int, default=1500)
+    ap.add_argument("--shapes", default="sphere,pebble")
+    ap.add_argument("--block", type=int, default=200, help="steps per timed block")
+    ap.add_argument("--blocks", type=int, default=6, help="blocks per variant (alternating)")
+    args = ap.parse_args()
+    numba.set_num_threads(1)
+    print(f"{'shape':8s} {'N':>6s} {'us/step off':>12s} {'us/step on':>11s} {'guard share':>11s}")
+    for name in args.shapes.split(","):
+        scene = bed(name, args.particles)
+        settle(scene, 0.04)
+        guard = StateGuard.for_stage(Guard(), scene, "bench", rayleigh_step())
+
+        def guarded(sc, st):
+            guard.after_step(sc, st)
+            if sc.step % guard.period == 0:
+                guard.check(sc)
+
+        def plain(sc, st):  # the stage loop's own per-step counter update, kept in both
+            pass
+
+        advance(scene, 5, on_step=guarded)  # compile and warm
+        times = {"off": [], "on": []}
+        for _ in range(args.blocks):
+            # Both variants start from copies of one state, so they do the same work
+            # (neighbour rebuilds included) and differ only by the guard.
+            start = copy.deepcopy(scene)
+            for key, hook in (("off", plain), ("on", guarded)):
+                run = copy.deepcopy(start)
+                t = time.perf_counter()
+                advance(run, args.block, on_step=hook)
+                times[key].append((time.perf_counter() - t) / args.block)
+            advance(scene, args.block)
+        off, on = min(times["off"]), min(times["on"])
+        print(f"{name:8s} {scene.particles.n:6d} {off * 1e6:12.1f} {on * 1e6:11.1f} "
+              f"{(on - off) / off:11.1%}", flush=True)
+
+
+if __name__ == "__main__":
+    main()
