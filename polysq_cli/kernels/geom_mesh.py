@@ -1081,12 +1081,33 @@ def vertex_edge_csr(edges, n_vertices):
     return start, np.ascontiguousarray(ids[order])
 
 
+def _topology(walls):
+    """(tri_active, vertex_edge_start, vertex_edge, coplanar_cos, region) of ``walls``: fixed
+    while the walls' activity and feature flags are (a new ``edge_convex`` array or a changed
+    ``active`` means a recomputation), so they are cached on the walls object instead of being
+    rebuilt every step."""
+    key = (walls.active.tobytes(), id(walls.edges), id(walls.edge_convex), id(walls.normals),
+           len(walls.vertices), walls.angle_tol)
+    cached = getattr(walls, "_contact_topology", None)
+    if cached is not None and cached[0] == key:
+        return cached[1]
+    tri_active = np.ascontiguousarray(walls.active[walls.wall_id], dtype=np.bool_)
+    vstart, vedge = vertex_edge_csr(walls.edges, len(walls.vertices))
+    coplanar_cos = math.cos(walls.angle_tol)
+    region = np.empty(len(walls.triangles), dtype=np.int64)
+    mesh_regions(walls.edge_triangles, tri_active, walls.normals, walls.edge_convex, coplanar_cos,
+                 region)
+    value = (tri_active, vstart, vedge, coplanar_cos, region)
+    walls._contact_topology = (key, value)
+    return value
+
+
 def candidate_lists(walls, origin, shape_id, r_bound, active, pad=0.0, capacity_hint=None):
     """(cand_start, cand_tri) from ``mesh_candidates``, growing the output until it fits.
     ``walls``: a ``state.walls.Walls`` (or any object with its arrays)."""
     origin = np.ascontiguousarray(origin, dtype=np.float64)
     n = origin.shape[0]
-    tri_active = np.ascontiguousarray(walls.active[walls.wall_id], dtype=np.bool_)
+    tri_active = _topology(walls)[0]
     cap = 8 * n + 16 if capacity_hint is None else max(0, int(capacity_hint))
     cand_start = np.empty(n + 1, dtype=np.int64)
     while True:
@@ -1152,12 +1173,7 @@ def mesh_contacts(walls, shapes, origin, rot, shape_id, active=None, pad=0.0, ca
         cand_tri = np.ascontiguousarray(candidates[1], dtype=np.int64)
         if cand_start.shape != (n + 1,) or cand_start[-1] != len(cand_tri):
             raise ValueError("candidates must be (cand_start (N + 1,), cand_tri (M,)) in CSR form")
-    tri_active = np.ascontiguousarray(walls.active[walls.wall_id], dtype=np.bool_)
-    vstart, vedge = vertex_edge_csr(walls.edges, len(walls.vertices))
-    coplanar_cos = math.cos(walls.angle_tol)
-    region = np.empty(len(walls.triangles), dtype=np.int64)
-    mesh_regions(walls.edge_triangles, tri_active, walls.normals, walls.edge_convex, coplanar_cos,
-                 region)
+    tri_active, vstart, vedge, coplanar_cos, region = _topology(walls)
     m = len(cand_tri)
     face = np.empty((m, N_FACE_VALUES))
     slot = np.empty((m, N_SLOTS, N_SLOT_VALUES))
