@@ -298,7 +298,7 @@ def run(
         with contextlib.suppress(OSError):
             with open(folder / "run.log", "a") as fh:
                 fh.write(f"{stamp} {text}\n")
-        if not quiet:
+        if not quiet or text.startswith("warning:"):  # warnings reach stderr even when quiet
             typer.echo(text, err=True)
 
     console = _console()
