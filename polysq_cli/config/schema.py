@@ -323,8 +323,9 @@ class Guard(Strict):
     domain_margin: float = Field(
         2.0, ge=0.0, le=100.0, allow_inf_nan=False,
         description="How far (in largest bounding radii) a mass centre may lie outside the "
-                    "wall meshes' bounding box before the particle counts as escaped; behind an "
-                    "infinite plane wall the limit is one bounding radius [-]")
+                    "wall meshes' bounding box (sides and bottom; the top is open) before the "
+                    "particle counts as escaped; behind an infinite plane wall the limit is one "
+                    "bounding radius [-]")
 
 
 class Output(Strict):

@@ -9,7 +9,8 @@ gives the same numbers as an unguarded one):
   input within one step), the scan below, so the run stops with a diagnosis, not a traceback;
 * every ``check_interval``, one pass over the particles (``kernels.guard.scan_state``): a NaN or
   Inf anywhere in the state, a mass centre outside the wall meshes' bounding box widened by
-  ``domain_margin`` bounding radii or more than a bounding radius behind an infinite plane wall
+  ``domain_margin`` bounding radii (open above: containers have no lid) or more than a bounding
+  radius behind an infinite plane wall
   (a particle through a wall), and a speed above ``max_speed`` (runaway kinetic energy).
 
 A stop raises ``GuardStop`` with a one-line diagnosis naming the stage, step, time, particles and
@@ -78,6 +79,9 @@ class StateGuard:
             max_speed = max(3.0 * (math.sqrt(2.0 * g * height) + wall_speed), 1.0)
         if floor is not None:
             lo[2] = min(lo[2], floor - max_speed * fall_time - margin)
+        # Containers are open at the top: a particle thrown above the walls has not gone
+        # through one (the speed limit still bounds it).
+        hi[2] = np.inf
         return cls(stage, scene.dt, rayleigh_step, 2.0 * settings.max_overlap, max_speed,
                    lo, hi, every(settings.check_interval, scene.dt))
 
