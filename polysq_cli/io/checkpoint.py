@@ -45,6 +45,7 @@ import h5py
 import numpy as np
 
 from polysq_cli import __version__
+from polysq_cli.io.durable import fsync_dir, fsync_file
 from polysq_cli.engine.scene import ContactState, Planes, Scene
 
 FORMAT = "polysq-checkpoint"
@@ -84,14 +85,14 @@ def save_checkpoint(path, scene: Scene, *, config_hash: str, stage: str,
         with h5py.File(tmp, "w", libver="latest") as f:
             _write(f, scene, config_hash=config_hash, stage=stage, rng_json=rng_json,
                    counters_json=counters_json)
-        _fsync_file(tmp)
+        fsync_file(tmp)
         if path.exists():
             _keep_previous(path)
         os.replace(tmp, path)
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise
-    _fsync_dir(path.parent)
+    fsync_dir(path.parent)
     return path
 
 
@@ -170,27 +171,6 @@ def _keep_previous(path: Path) -> None:
         os.link(path, prev)  # path stays in place until os.replace swaps the new file in
     except OSError:
         os.replace(path, prev)
-
-
-def _fsync_file(path: Path) -> None:
-    fd = os.open(path, os.O_RDONLY)
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
-
-
-def _fsync_dir(folder: Path) -> None:
-    try:
-        fd = os.open(folder, os.O_RDONLY)
-    except OSError:  # not possible on every platform
-        return
-    try:
-        os.fsync(fd)
-    except OSError:
-        pass
-    finally:
-        os.close(fd)
 
 
 # ---------------------------------------------------------------------------------- loading

@@ -40,6 +40,7 @@ import h5py
 import numpy as np
 
 from polysq_cli import __version__
+from polysq_cli.io.durable import fsync_dir, fsync_file
 from polysq_cli.state.particles import ACTIVE, DISCHARGED, WAITING
 
 FORMAT = "polysq-trajectory"
@@ -79,7 +80,7 @@ class TrajectoryWriter:
         try:
             f = self._new_file(tmp, static)
             try:
-                _fsync(tmp)
+                fsync_file(tmp)
                 os.replace(tmp, self.path)  # the open handle follows the file
             except BaseException:
                 f.close()
@@ -190,7 +191,7 @@ class TrajectoryWriter:
                         ds.resize(last, axis=0)
                         ds[first:last] = fr[name][first:last]
             self._f.flush()
-            _fsync(tmp)
+            fsync_file(tmp)
             os.replace(tmp, path)  # the open handle follows the file to its new name
         except BaseException as exc:
             if self._f is not None:
@@ -199,7 +200,7 @@ class TrajectoryWriter:
             if isinstance(exc, (OSError, KeyError)):
                 raise ValueError(f"trajectory {path} is damaged: {_one_line(exc)}") from None
             raise
-        _fsync_dir(path.parent)
+        fsync_dir(path.parent)
         self._last_time = float(times[keep - 1]) if keep else -np.inf
         return self
 
@@ -270,27 +271,6 @@ def _read_static(ds: h5py.Dataset) -> np.ndarray:
     if h5py.check_string_dtype(ds.dtype) is not None:
         return np.array(ds.asstr()[()], dtype=str)
     return ds[()]
-
-
-def _fsync(path: Path) -> None:
-    fd = os.open(path, os.O_RDONLY)
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
-
-
-def _fsync_dir(folder: Path) -> None:
-    try:
-        fd = os.open(folder, os.O_RDONLY)
-    except OSError:
-        return
-    try:
-        os.fsync(fd)
-    except OSError:
-        pass
-    finally:
-        os.close(fd)
 
 
 def read_trajectory(path) -> dict:

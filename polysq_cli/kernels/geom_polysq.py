@@ -17,7 +17,7 @@ from polysq_cli.kernels._jit import jit
 from polysq_cli.kernels.geom_sq import (CONVERGED, MAX_ITER, finish_contact, in_octant,
                                         midway_solve, no_contact, octant_of, rescue,
                                         segment_guess)
-from polysq_cli.kernels.obb import body_box, obb_overlap, rel_rotation
+from polysq_cli.kernels.obb import body_box, centre_in_a, obb_overlap, rel_rotation
 from polysq_cli.kernels.quat import rot_apply_t
 
 OCTANT_EPS = 1e-9
@@ -49,17 +49,13 @@ def surviving_octant_pairs(Oi, Ri, semi_i, Oj, Rj, semi_j):
     jmask = 0
     for kj in range(8):
         bx, by, bz, eb0, eb1, eb2 = _octant_box(semi_j, kj)
-        cx = dx + R[0] * bx + R[1] * by + R[2] * bz
-        cy = dy + R[3] * bx + R[4] * by + R[5] * bz
-        cz = dz + R[6] * bx + R[7] * by + R[8] * bz
+        cx, cy, cz = centre_in_a(dx, dy, dz, R, bx, by, bz)
         if obb_overlap(cx - fax, cy - fay, cz - faz, R, A, fa0, fa1, fa2, eb0, eb1, eb2):
             jmask |= 1 << kj
     if jmask == 0:
         return 0
     # Octant boxes of i against the body box of j.
-    cx = dx + R[0] * fbx + R[1] * fby + R[2] * fbz
-    cy = dy + R[3] * fbx + R[4] * fby + R[5] * fbz
-    cz = dz + R[6] * fbx + R[7] * fby + R[8] * fbz
+    cx, cy, cz = centre_in_a(dx, dy, dz, R, fbx, fby, fbz)
     imask = 0
     for ki in range(8):
         ax, ay, az, ea0, ea1, ea2 = _octant_box(semi_i, ki)
@@ -70,9 +66,7 @@ def surviving_octant_pairs(Oi, Ri, semi_i, Oj, Rj, semi_j):
         if not (jmask >> kj) & 1:
             continue
         bx, by, bz, eb0, eb1, eb2 = _octant_box(semi_j, kj)
-        cx = dx + R[0] * bx + R[1] * by + R[2] * bz
-        cy = dy + R[3] * bx + R[4] * by + R[5] * bz
-        cz = dz + R[6] * bx + R[7] * by + R[8] * bz
+        cx, cy, cz = centre_in_a(dx, dy, dz, R, bx, by, bz)
         for ki in range(8):
             if not (imask >> ki) & 1:
                 continue

@@ -253,6 +253,18 @@ def _store_spring(k, hist, s):
 
 
 @jit
+def _clear_row(k, hist, out0, out1, out2):
+    """A row without contact: no spring, no force, no torques."""
+    hist[k, H_SHEAR_X] = 0.0
+    hist[k, H_SHEAR_Y] = 0.0
+    hist[k, H_SHEAR_Z] = 0.0
+    for d in range(3):
+        out0[k, d] = 0.0
+        out1[k, d] = 0.0
+        out2[k, d] = 0.0
+
+
+@jit
 def law_hertz_mindlin(rows, pair_i, pair_j, touch, overlap, normal, point, pos, vel, omega, quat,
                       mass, inertia, r_eq, material_id, pair_params, hist, dt, force, torque_i,
                       torque_j):
@@ -291,13 +303,7 @@ def law_hertz_mindlin(rows, pair_i, pair_j, touch, overlap, normal, point, pos, 
     for m in range(rows.shape[0]):
         k = rows[m]
         if not (touch[k] and overlap[k] > 0.0):
-            hist[k, H_SHEAR_X] = 0.0
-            hist[k, H_SHEAR_Y] = 0.0
-            hist[k, H_SHEAR_Z] = 0.0
-            for d in range(3):
-                force[k, d] = 0.0
-                torque_i[k, d] = 0.0
-                torque_j[k, d] = 0.0
+            _clear_row(k, hist, force, torque_i, torque_j)
             continue
         i = pair_i[k]
         j = pair_j[k]
@@ -377,12 +383,7 @@ def law_hertz_mindlin_wall(rows, wall_p, wall_w, touch, overlap, normal, point, 
     for m in range(rows.shape[0]):
         k = rows[m]
         if not (touch[k] and overlap[k] > 0.0):
-            hist[k, H_SHEAR_X] = 0.0
-            hist[k, H_SHEAR_Y] = 0.0
-            hist[k, H_SHEAR_Z] = 0.0
-            for d in range(3):
-                force[k, d] = 0.0
-                torque[k, d] = 0.0
+            _clear_row(k, hist, force, torque, torque)
             continue
         p = wall_p[k]
         w = wall_w[k]

@@ -7,7 +7,7 @@ exact certificate of no contact for bodies inside the boxes.
 """
 
 from polysq_cli.kernels._jit import jit
-from polysq_cli.kernels.quat import rot_apply_t
+from polysq_cli.kernels.quat import rot_apply, rot_apply_t
 
 SAT_EPS = 1e-12
 
@@ -89,13 +89,19 @@ def body_box(semi):
 
 
 @jit
+def centre_in_a(dx, dy, dz, R, bx, by, bz):
+    """A point of box B's frame (bx, by, bz) in box A's frame: d + R b, with d the origin of B
+    in A's frame and R = R_A^T R_B (row-major)."""
+    rx, ry, rz = rot_apply(R, bx, by, bz)
+    return dx + rx, dy + ry, dz + rz
+
+
+@jit
 def bodies_separated(Oi, Ri, semi_i, Oj, Rj, semi_j):
     """True when the boxes of the two whole bodies do not overlap (no contact possible)."""
     R, A = rel_rotation(Ri, Rj)
     dx, dy, dz = rot_apply_t(Ri, Oj[0] - Oi[0], Oj[1] - Oi[1], Oj[2] - Oi[2])
     fax, fay, faz, fa0, fa1, fa2 = body_box(semi_i)
     fbx, fby, fbz, fb0, fb1, fb2 = body_box(semi_j)
-    cx = dx + R[0] * fbx + R[1] * fby + R[2] * fbz
-    cy = dy + R[3] * fbx + R[4] * fby + R[5] * fbz
-    cz = dz + R[6] * fbx + R[7] * fby + R[8] * fbz
+    cx, cy, cz = centre_in_a(dx, dy, dz, R, fbx, fby, fbz)
     return not obb_overlap(cx - fax, cy - fay, cz - faz, R, A, fa0, fa1, fa2, fb0, fb1, fb2)
