@@ -30,6 +30,10 @@ is the largest |E(t) - E(0)| / scale; for dissipative cases it is the largest ri
 running minimum, max_t (E(t) - min_{s <= t} E(s)) / scale, which must stay below ``RISE_TOL``.
 For impacts it is (E_after - E_before) / E_before, with the particle apart from the wall before
 and after (no elastic energy to count). Energies are sampled every ``energy_every`` steps.
+``guard rise`` (in the note of runs under gravity) is the guard's own energy criterion as it
+stood at the end: the largest rise of the kinetic + gravitational energy (no spring energy)
+above its lowest value at the guard's checks, and in brackets the largest change between two
+checks, both / M g d_eq (``StateGuard.energy_rise_max``, ``energy_step_max``).
 
 Scenarios (d_eq = 5 mm, E = 5e8 Pa, nu = 0.25, rho = 2500 kg/m^3, Rayleigh step 3.027e-5 s;
 dissipative: restitution 0.5, friction 0.3, tangential damping 0.3):
@@ -408,6 +412,9 @@ def run_steps(scene: Scene, steps: int, row: Row, guard: StateGuard | None,
     row.evaluations = mon.evaluations
     row.failure_rate = mon.failure_rate
     row.max_overlap = 0.5 * mon.max_overlap
+    if guard is not None and math.isfinite(guard.max_energy_gain):
+        row.extra["guard_rise"] = guard.energy_rise_max
+        row.extra["guard_step"] = guard.energy_step_max
     return mon
 
 
@@ -853,6 +860,9 @@ def format_row(r: Row) -> str:
         x = r.extra
         note = (f"COM {x['drift']:.1e} d, one body {x['creep']:.1e} d, vmax {x['vmax']:.1e} "
                 f"m/s, KE start/tail {x['ke_start']:.1e}/{x['ke_tail']:.1e}"
+                + (f"; {note}" if note else ""))
+    if "guard_rise" in r.extra:
+        note = (f"guard rise {r.extra['guard_rise']:.1e} (one check {r.extra['guard_step']:.1e})"
                 + (f"; {note}" if note else ""))
     if r.group == "impact" and "rebound" in r.extra:
         note = f"v+.n/v- {r.extra['rebound']:.3f}" + (f"; {note}" if note else "")

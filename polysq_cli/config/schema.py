@@ -310,8 +310,8 @@ class Guard(Strict):
 
     enabled: bool = Field(True, description="Check the state while the stages run")
     check_interval: Duration = Field(
-        1e-3, description="Simulated time between checks of non-finite values, speeds and "
-                          "positions (overlaps are checked every step) [s]")
+        1e-3, description="Simulated time between checks of non-finite values, speeds, "
+                          "positions and energy (overlaps are checked every step) [s]")
     max_overlap: float = Field(
         0.1, gt=0.0, le=1.0, allow_inf_nan=False,
         description="Largest allowed overlap as a fraction of the smaller body's "
@@ -326,6 +326,15 @@ class Guard(Strict):
                     "wall meshes' bounding box (sides and bottom; the top is open) before the "
                     "particle counts as escaped; behind an infinite plane wall the limit is one "
                     "bounding radius [-]")
+    max_energy_gain: float = Field(
+        0.1, gt=0.0, allow_inf_nan=False,
+        description="Largest allowed rise of the kinetic + gravitational energy of the active "
+                    "particles above its lowest value in the stage, as a fraction of their "
+                    "weight x volume-equivalent diameter, M g d_eq (checked every "
+                    "check_interval over the particles active at both checks; contact spring "
+                    "energy is not counted, so its release between two checks counts as a rise: "
+                    "up to 0.04 in beds of restitution 1; off without gravity or with moving "
+                    "walls) [-]")
 
 
 class Output(Strict):

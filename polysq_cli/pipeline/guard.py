@@ -11,7 +11,20 @@ gives the same numbers as an unguarded one):
   Inf anywhere in the state, a mass centre outside the wall meshes' bounding box widened by
   ``domain_margin`` bounding radii (open above: containers have no lid) or more than a bounding
   radius behind an infinite plane wall
-  (a particle through a wall), and a speed above ``max_speed`` (runaway kinetic energy).
+  (a particle through a wall), a speed above ``max_speed`` (runaway kinetic energy), and a rise
+  of the mechanical energy above ``max_energy_gain`` x M g d_eq (runaway energy, below).
+
+The energy criterion (``kernels.guard.scan_energy``, at the same scans) tracks the kinetic
+(translational + rotational) plus gravitational energy of the active particles. With dissipation
+and fixed walls it can rise only by the release of contact spring energy, which is not counted
+(bounded by the spring energy stored at a scan; ``max_energy_gain`` covers it). Successive scans
+are compared over the particles active at both, so an insertion or a removal never looks like a
+gain, and no scan is skipped when the active set changes: particles inserted since the last scan
+sit in the insertion region (they have not yet touched the bed), those removed fell below the
+orifice. The changes are accumulated as the rise above the lowest energy seen (a running minimum
+across changing sets: rise <- max(0, rise + change)), so a gain spread over many scans adds up.
+The criterion is off without gravity (no M g d_eq) and when a wall has a velocity (it does work
+on the particles).
 
 A stop raises ``GuardStop`` with a one-line diagnosis naming the stage, step, time, particles and
 the likely cause; the runner writes a diagnostic checkpoint and the CLI exits with code 3.
@@ -20,11 +33,12 @@ the likely cause; the runner writes a diagnostic checkpoint and the CLI exits wi
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
-from polysq_cli.kernels.guard import GUARD_ESCAPED, GUARD_NOT_FINITE, GUARD_TOO_FAST, scan_state
+from polysq_cli.kernels.guard import (GUARD_ESCAPED, GUARD_NOT_FINITE, GUARD_TOO_FAST,
+                                      scan_energy, scan_state)
 from polysq_cli.pipeline.stages import every
 from polysq_cli.state.particles import ACTIVE
 
@@ -53,6 +67,17 @@ class StateGuard:
     hi: np.ndarray
     period: int                # steps between scans
     newton_failures: int = 0   # of the stage so far (set by the stage loop)
+    max_energy_gain: float = math.inf  # of M g d_eq; inf: no energy criterion
+    # The energy criterion's state: the rise above the running minimum (J) and when that minimum
+    # was seen (s); the largest single-scan change and the largest rise seen, as fractions of
+    # M g d_eq (diagnostics, read by benchmarks/bench_stress.py).
+    energy_rise: float = 0.0
+    energy_min_time: float = 0.0
+    energy_step_max: float = 0.0
+    energy_rise_max: float = 0.0
+    _e_last: np.ndarray | None = field(default=None, repr=False)
+    _e_now: np.ndarray | None = field(default=None, repr=False)
+    _was_active: np.ndarray | None = field(default=None, repr=False)
 
     @classmethod
     def for_stage(cls, settings, scene, stage: str, rayleigh_step: float,
@@ -82,8 +107,13 @@ class StateGuard:
         # Containers are open at the top: a particle thrown above the walls has not gone
         # through one (the speed limit still bounds it).
         hi[2] = np.inf
+        # Energy is pumped in by a wall with a velocity, and has no scale without gravity.
+        moving = any(w is not None and w.velocity.size and bool(np.any(w.velocity != 0.0))
+                     for w in (scene.walls, scene.planes))
+        gain = settings.max_energy_gain \
+            if np.any(scene.gravity != 0.0) and not moving else math.inf
         return cls(stage, scene.dt, rayleigh_step, 2.0 * settings.max_overlap, max_speed,
-                   lo, hi, every(settings.check_interval, scene.dt))
+                   lo, hi, every(settings.check_interval, scene.dt), max_energy_gain=gain)
 
     # ------------------------------------------------------------------ checks
     def after_step(self, scene, stats) -> None:
@@ -101,7 +131,7 @@ class StateGuard:
                        overlap_fraction=share)
 
     def check(self, scene) -> None:
-        """The periodic scan: non-finite state, escaped particles, runaway speeds."""
+        """The periodic scan: non-finite state, escaped particles, runaway speeds and energy."""
         p = scene.particles
         active = p.status == ACTIVE
         code, k, value, fastest, top = scan_state(p.pos, p.vel, p.quat, p.angmom, active,
@@ -120,6 +150,42 @@ class StateGuard:
             self._stop(scene, "too fast", f"particle {k} moves at {top:.3g} m/s "
                                           f"(guard.max_speed = {self.max_speed:.3g} m/s): "
                                           "runaway kinetic energy", [k], speed=top)
+        self._check_energy(scene, active)
+
+    def _check_energy(self, scene, active) -> None:
+        """Runaway energy: the rise above the lowest mechanical energy seen, over the particles
+        active at successive scans, against ``max_energy_gain`` x their M g d_eq."""
+        if not math.isfinite(self.max_energy_gain):
+            return
+        p = scene.particles
+        if self._e_last is None or self._e_last.shape[0] != p.n:
+            self._e_last = np.zeros(p.n)
+            self._e_now = np.zeros(p.n)
+            self._was_active = np.zeros(p.n, bool)
+        change, weight, top, top_kinetic = scan_energy(
+            p.pos, p.vel, p.quat, p.angmom, p.mass, p.inertia, p.r_eq, scene.gravity, active,
+            self._was_active, self._e_last, self._e_now)
+        self._e_last, self._e_now = self._e_now, self._e_last
+        self._was_active[:] = active
+        if weight <= 0.0:
+            return
+        if self.energy_rise + change <= 0.0:
+            self.energy_rise = 0.0
+            self.energy_min_time = float(scene.time)
+        else:
+            self.energy_rise += change
+        self.energy_step_max = max(self.energy_step_max, change / weight)
+        share = self.energy_rise / weight
+        self.energy_rise_max = max(self.energy_rise_max, share)
+        if share > self.max_energy_gain:
+            self._stop(scene, "energy gain",
+                       f"the kinetic + gravitational energy rose by {self.energy_rise:.3g} J = "
+                       f"{share:.3g} x M g d_eq since its lowest value at t = "
+                       f"{self.energy_min_time:.6g} s (guard.max_energy_gain = "
+                       f"{self.max_energy_gain:.3g}); particle {top} has the largest kinetic "
+                       f"energy ({top_kinetic:.3g} J): runaway energy", [top],
+                       energy_rise_j=self.energy_rise, energy_rise_fraction=share,
+                       kinetic_energy_j=top_kinetic)
 
     def _check_planes(self, scene, active) -> None:
         """Infinite plane walls have no box: a mass centre more than a bounding radius behind

@@ -102,11 +102,12 @@ def test_the_missed_contact_check_can_fire():
 @pytest.mark.parametrize("ratio", [3.0, 6.0])
 def test_guard_stops_a_bed_far_past_the_rayleigh_step(ratio):
     """The script's beds at 3 and 6 x the Rayleigh step blow up; the guard must stop them (a
-    GuardStop naming an overlap, a runaway speed, an escape or a non-finite state) before any
-    NaN goes unnoticed."""
+    GuardStop naming an overlap, a runaway speed or energy gain, an escape or a non-finite
+    state) before any NaN goes unnoticed."""
     row = bs.run_bed("dt", "cube x27", ["cube"], 27, ratio, False, 0.03)
     assert row.outcome == "guarded stop", (row.outcome, row.reason)
-    assert row.reason.split(" at step")[0] in ("overlap", "too fast", "escaped", "not finite")
+    assert row.reason.split(" at step")[0] in ("overlap", "too fast", "escaped", "not finite",
+                                               "energy gain")
 
 
 def test_bed_at_1_5_rayleigh_steps_is_never_nan_without_a_stop():

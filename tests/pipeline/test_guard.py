@@ -2,7 +2,9 @@
 diagnostic checkpoint, and never changes a stable run."""
 
 import json
+import math
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -18,10 +20,10 @@ from polysq_cli.config.derive import case_rayleigh_time_step
 from polysq_cli.engine.forces import StepStats
 from polysq_cli.engine.scene import scene_from_case
 from polysq_cli.kernels.guard import (GUARD_ESCAPED, GUARD_NOT_FINITE, GUARD_OK, GUARD_TOO_FAST,
-                                      scan_state)
+                                      scan_energy, scan_state)
 from polysq_cli.pipeline.guard import GuardStop, StateGuard
 from polysq_cli.pipeline.runner import run_case, stage_hashes
-from polysq_cli.state.particles import ACTIVE
+from polysq_cli.state.particles import ACTIVE, DISCHARGED
 
 ROOT = Path(__file__).resolve().parents[2]
 TINY = ROOT / "tests" / "data" / "tiny_spheres.yaml"
@@ -129,10 +131,9 @@ def test_guard_names_non_finite_escaped_and_fast_particles(tiny_scene):
 def test_overlap_limit_and_likely_cause(tiny_scene):
     case, scene = tiny_scene
     guard = guard_of(case, scene)
-    stats = StepStats()
-    stats.note_overlap(np.array([0.05, 0.15]), np.array([1, 4]), np.array([2, 9]))
+    stats = StepStats(max_overlap_ratio=0.15, worst_i=4, worst_j=9)
     guard.after_step(scene, stats)  # 7.5 % of d_eq < 10 %
-    stats.note_overlap(np.array([0.3]), np.array([5]), wall=lambda k: "hopper")
+    stats = StepStats(max_overlap_ratio=0.3, worst_i=5, worst_j=-1, worst_wall="hopper")
     with pytest.raises(GuardStop) as err:
         guard.after_step(scene, stats)
     assert "particle 5 overlaps wall 'hopper' by 15% of d_eq" in str(err.value)
@@ -174,6 +175,8 @@ def test_the_guard_never_changes_a_stable_run(tmp_path):
     on, _ = load_case(short_case(tmp_path / "on", "on.yaml"))
     off, _ = load_case(short_case(tmp_path / "off", "off.yaml", guard={"enabled": False}))
     assert stage_hashes(on) == stage_hashes(off)  # guard settings are not physics
+    loose, _ = load_case(short_case(tmp_path, "loose.yaml", guard={"max_energy_gain": 5.0}))
+    assert stage_hashes(loose) == stage_hashes(on)
     run_case(on)
     run_case(off)
     (a,) = (tmp_path / "on" / "runs").iterdir()
@@ -208,3 +211,145 @@ def test_plane_walls_and_a_nan_velocity_are_caught(tiny_scene):
     finally:
         scene.walls, scene.planes = walls, planes
         scene.particles.angmom[4, 0] = 0.0
+
+
+# ---------------------------------------------------------------------------- energy criterion
+def reference_energy(pos, vel, quat, angmom, mass, inertia, gravity):
+    """Kinetic (translation + rotation about the principal axes) plus gravitational energy of
+    each particle, J, in numpy: L_b = R^T L with R the principal -> world rotation."""
+    w, x, y, z = quat.T
+    rot = np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y),
+                    2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x),
+                    2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+                   axis=1).reshape(-1, 3, 3)
+    lb = np.einsum("nji,nj->ni", rot, angmom)
+    return (0.5 * mass * (vel ** 2).sum(axis=1) + 0.5 * (lb ** 2 / inertia).sum(axis=1)
+            - mass * (pos @ gravity))
+
+
+def test_energy_scan_matches_a_numpy_reference():
+    rng = np.random.default_rng(8)
+    gravity = np.array([0.0, 0.0, -9.81])
+    for trial in range(100):
+        n = int(rng.integers(1, 40))
+        pos = rng.uniform(-0.05, 0.05, (n, 3)) + [0, 0, 0.1]
+        vel = rng.normal(0, 0.5, (n, 3))
+        quat = rng.normal(size=(n, 4))
+        quat /= np.linalg.norm(quat, axis=1, keepdims=True)
+        angmom = rng.normal(0, 1e-7, (n, 3))
+        mass = rng.uniform(1e-5, 1e-3, n)
+        inertia = rng.uniform(1e-10, 1e-8, (n, 3))
+        r_eq = rng.uniform(1e-3, 5e-3, n)
+        active = rng.random(n) < 0.8
+        was_active = rng.random(n) < 0.8
+        e_last = rng.normal(0, 1e-4, n)
+        e_now = np.full(n, np.nan)
+        change, weight, top, top_kinetic = scan_energy(pos, vel, quat, angmom, mass, inertia,
+                                                        r_eq, gravity, active, was_active,
+                                                        e_last, e_now)
+        e = reference_energy(pos, vel, quat, angmom, mass, inertia, gravity)
+        both = active & was_active
+        assert np.allclose(e_now, np.where(active, e, 0.0), rtol=1e-12, atol=0.0), trial
+        assert change == pytest.approx((e - e_last)[both].sum(), rel=1e-9, abs=1e-18), trial
+        assert weight == pytest.approx((mass * 9.81 * 2 * r_eq)[both].sum(), rel=1e-12), trial
+        kinetic = np.where(active, e + mass * (pos @ gravity), -np.inf)
+        assert top == (int(np.argmax(kinetic)) if active.any() else -1), trial
+        if active.any():
+            assert top_kinetic == pytest.approx(kinetic.max(), rel=1e-12), trial
+
+
+def test_energy_gain_stops_with_the_rise_and_the_most_energetic_particle(tiny_scene):
+    """A rise of the kinetic + gravitational energy above its lowest value is a stop: the bed
+    sinks by half a diameter (a loss: the new minimum) and comes back up (0.5 M g d_eq)."""
+    case, scene = tiny_scene
+    scene = settled_copy(case, scene)
+    guard = guard_of(case, scene)
+    assert guard.max_energy_gain == case.guard.max_energy_gain
+    p = scene.particles
+    d = 2.0 * p.r_eq[0]
+    weight = float((p.mass * 9.81 * 2.0 * p.r_eq).sum())
+    guard.check(scene)  # the reference
+    p.pos[:, 2] -= 0.5 * d
+    guard.check(scene)
+    p.pos[:, 2] += 0.5 * d
+    p.vel[17] = (0.0, 0.0, 0.05)
+    with pytest.raises(GuardStop) as err:
+        guard.check(scene)
+    message = str(err.value)
+    assert "\n" not in message
+    assert re.match(r"packing: step \d+ \(t = [0-9.e+-]+ s\): the kinetic \+ gravitational "
+                    r"energy rose by [0-9.e+-]+ J = 0\.5\d* x M g d_eq since its lowest value "
+                    r"at t = [0-9.e+-]+ s \(guard.max_energy_gain = 0.1\); particle 17 has the "
+                    r"largest kinetic energy \([0-9.e+-]+ J\): runaway energy; ", message)
+    assert message.endswith(guard.likely_cause())
+    details = err.value.details
+    assert details["kind"] == "energy gain" and details["particles"] == [17]
+    kinetic = 0.5 * p.mass[17] * 0.05 ** 2
+    assert details["energy_rise_j"] == pytest.approx(0.5 * weight + kinetic, rel=1e-9)
+    assert details["energy_rise_fraction"] == pytest.approx(0.5 + kinetic / weight, rel=1e-9)
+    assert details["kinetic_energy_j"] == pytest.approx(kinetic, rel=1e-12)
+
+
+def test_energy_gains_add_up_and_insertion_or_removal_is_no_gain(tiny_scene):
+    """Particles that leave or arrive between two checks are not compared (a batch inserted
+    high above the bed brings potential energy, a removal takes it away); small gains at
+    successive checks add up to a stop."""
+    case, scene = tiny_scene
+    scene = settled_copy(case, scene)
+    guard = guard_of(case, scene)
+    p = scene.particles
+    d = 2.0 * p.r_eq[0]
+    guard.check(scene)
+    p.status[:20] = DISCHARGED
+    guard.check(scene)
+    p.status[:20] = ACTIVE
+    p.pos[:20, 2] += 10.0 * d  # inserted 10 d_eq higher: 3 M g d_eq of the whole bed
+    guard.check(scene)
+    assert guard.energy_rise == 0.0
+    lift = 0.4 * guard.max_energy_gain * d
+    for _ in range(2):
+        p.pos[:, 2] += lift
+        guard.check(scene)  # 0.4, then 0.8 x the limit
+    p.pos[:, 2] += lift
+    with pytest.raises(GuardStop, match=r"energy rose by .* = 0.12 x M g d_eq"):
+        guard.check(scene)
+
+
+def test_energy_criterion_is_off_without_gravity_or_with_a_moving_wall(tiny_scene):
+    case, scene = tiny_scene
+    scene = settled_copy(case, scene)
+    gravity = scene.gravity
+    velocity = scene.walls.velocity.copy()
+    try:
+        scene.gravity = np.zeros(3)
+        assert guard_of(case, scene).max_energy_gain == math.inf
+        scene.gravity = gravity
+        scene.walls.velocity[0] = (0.1, 0.0, 0.0)
+        guard = guard_of(case, scene)
+        assert guard.max_energy_gain == math.inf
+        guard.check(scene)
+        scene.particles.pos[:, 2] += 0.01
+        guard.check(scene)  # no stop: the wall may have done that work
+    finally:
+        scene.gravity = gravity
+        scene.walls.velocity[:] = velocity
+    assert guard_of(case, scene).max_energy_gain == case.guard.max_energy_gain
+
+
+def test_a_damping_instability_is_stopped_by_the_energy_criterion(tmp_path):
+    """Restitution 0.1 at the Rayleigh step: the strong normal damping, integrated explicitly
+    over a few steps per contact, pumps energy into the bed (measured: 3.4 M g d_eq in 0.08 s,
+    no particle faster than the speed limit and no overlap above the limit). The energy
+    criterion stops it, with the time-step advice, a guard.json and no done.json."""
+    path = short_case(tmp_path, materials={"glass": {"restitution": 0.1,
+                                                     "sliding_friction": 0.3}},
+                      time_step={"rayleigh_fraction": 1.0})
+    case, _ = load_case(path)
+    with pytest.raises(GuardStop) as err:
+        run_case(case)
+    assert err.value.details["kind"] == "energy gain", str(err.value)
+    assert err.value.details["energy_rise_fraction"] > case.guard.max_energy_gain
+    assert "x the Rayleigh step" in str(err.value) and "rayleigh_fraction <=" in str(err.value)
+    sdir = next((tmp_path / "runs").iterdir()) / "01_packing"
+    assert json.loads((sdir / "guard.json").read_text())["kind"] == "energy gain"
+    assert (sdir / "guard.h5").is_file() and not (sdir / "done.json").exists()
