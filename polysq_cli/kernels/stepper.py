@@ -130,12 +130,10 @@ def _pairs(part, shp, pose, pairs, pscr, pair_params, tol, max_iter, dt, stats, 
     pair_i, pair_j, hist, class_rows, class_start, law_rows = pairs
     touch, overlap, normal, point, status, iters, force, torque_i, torque_j, contact_rows = pscr
     m = pair_i.shape[0]
-    if class_rows.shape[0] < m:
-        # Rows of removed particles are not evaluated: they must not count as touching.
-        for k in range(m):
-            touch[k] = False
-            iters[k] = 0
-            status[k] = ST_SEPARATED
+    for k in range(m):
+        touch[k] = False
+        iters[k] = 0
+        status[k] = ST_SEPARATED
     failures = 0
     for klass in (SPHERE, ELLIPSOID, SQ, POLYSQ):
         rows = class_rows[class_start[klass]:class_start[klass + 1]]
@@ -153,30 +151,31 @@ def _pairs(part, shp, pose, pairs, pscr, pair_params, tol, max_iter, dt, stats, 
             failures += geom_sq_sq(rows, pair_i, pair_j, origin, rot, shape_id, semi_axes,
                                    blockiness, r_bound, hist, tol, max_iter, touch, overlap,
                                    normal, point, status, iters)
-    # One pass: Newton iterations, non-converged rows carry no force (counted as failures),
-    # the contact rows in ascending order, the largest overlap ratio.
     n_iter = 0
-    c = 0
     for k in range(m):
         n_iter += iters[k]
-        if touch[k]:
-            if status[k] != ST_CONVERGED:
-                touch[k] = False
-                continue
-            contact_rows[c] = k
-            c += 1
-            i = pair_i[k]
-            j = pair_j[k]
-            _note(stats, fstats, overlap[k] / min(r_eq[i], r_eq[j]), i, j, WORST_PAIR, -1)
+        # Non-converged rows carry no force (counted as failures).
+        if touch[k] and status[k] != ST_CONVERGED:
+            touch[k] = False
     stats[S_FAILURES] += failures
     stats[S_ITERATIONS] += n_iter
     stats[S_SLIDING] += law_hertz_mindlin(law_rows, pair_i, pair_j, touch, overlap, normal, point,
                                           pos, vel, omega, quat, mass, inertia, r_eq,
                                           material_id, pair_params, hist, dt, force, torque_i,
                                           torque_j)
+    c = 0
+    for k in range(m):
+        if touch[k]:
+            contact_rows[c] = k
+            c += 1
     reduce_forces(pair_i, pair_j, contact_rows[:c], force, torque_i, torque_j, force_total,
                   torque_total)
     stats[S_CONTACTS] += c
+    for q in range(c):
+        k = contact_rows[q]
+        i = pair_i[k]
+        j = pair_j[k]
+        _note(stats, fstats, overlap[k] / min(r_eq[i], r_eq[j]), i, j, WORST_PAIR, -1)
 
 
 @jit
