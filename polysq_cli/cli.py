@@ -547,10 +547,8 @@ def schema_command(
     file. Examples: `polysq schema --markdown --output docs/reference/config.md`,
     `polysq schema --json --output polysq.schema.json`.
     """
-    import os
-    import tempfile
-
     from polysq_cli.config import reference
+    from polysq_cli.io.durable import write_atomic
 
     if markdown == as_json:
         _fail(["give exactly one of --markdown or --json"])
@@ -563,16 +561,8 @@ def schema_command(
     if output.is_dir():
         _fail([f"--output {output}: is a folder; give a file name"])
     try:
-        fd, tmp = tempfile.mkstemp(dir=output.parent, prefix=f".{output.name}.", suffix=".tmp")
+        write_atomic(output, text, mode=0o644)  # a committed file, readable by everyone
     except OSError as exc:
-        _fail([f"--output {output}: cannot write: {exc.strerror}"])
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as fh:
-            fh.write(text)
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, output)
-    except OSError as exc:
-        Path(tmp).unlink(missing_ok=True)
         _fail([f"--output {output}: cannot write: {exc.strerror}"])
 
 

@@ -197,7 +197,6 @@ def _plane_contacts(scene: Scene, active: np.ndarray, stats: StepStats) -> None:
     stats.note_overlap(ov / p.r_eq[wp], wp, wall=lambda r: f"plane {int(ww[r])}")
 
 
-
 # History key of a mesh feature: kind (face, edge, vertex) above the feature index.
 _FEATURE_STRIDE = 1 << 40
 
@@ -239,4 +238,3 @@ def _mesh_contacts(scene: Scene, active: np.ndarray, stats: StepStats) -> None:
     scene.wall_force = wall_total
     stats.wall_contacts += k
     stats.note_overlap(ov / p.r_eq[wp], wp, wall=lambda r: walls.names[int(ww[r])])
-

@@ -45,7 +45,7 @@ import h5py
 import numpy as np
 
 from polysq_cli import __version__
-from polysq_cli.io.durable import fsync_dir, fsync_file
+from polysq_cli.io.durable import fsync_dir, fsync_file, temporary_name
 from polysq_cli.engine.scene import ContactState, Planes, Scene
 
 FORMAT = "polysq-checkpoint"
@@ -80,7 +80,7 @@ def save_checkpoint(path, scene: Scene, *, config_hash: str, stage: str,
     rng_json = json.dumps(rng.bit_generator.state, default=_json_default)
 
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    tmp = temporary_name(path)
     try:
         with h5py.File(tmp, "w", libver="latest") as f:
             _write(f, scene, config_hash=config_hash, stage=stage, rng_json=rng_json,

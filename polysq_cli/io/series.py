@@ -22,6 +22,8 @@ from typing import Iterable, Sequence
 
 import numpy as np
 
+from polysq_cli.io.durable import temporary_name
+
 SERIES_NAME = "series.csv"
 
 
@@ -67,7 +69,7 @@ class SeriesWriter:
         self.path.parent.mkdir(parents=True, exist_ok=True)
         # The header is written under a temporary name that then replaces the file, so a
         # process killed here never leaves an empty series.csv behind.
-        tmp = self.path.with_name(f".{self.path.name}.{os.getpid()}.tmp")
+        tmp = temporary_name(self.path)
         try:
             self._f = open(tmp, "w", encoding="utf-8", newline="")
             try:
@@ -130,7 +132,7 @@ class SeriesWriter:
             if not t <= limit:  # also NaN
                 break
             kept.append(line)
-        tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+        tmp = temporary_name(path)
         try:
             with open(tmp, "w", encoding="utf-8", newline="") as f:
                 f.write("".join(kept))

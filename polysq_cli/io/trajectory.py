@@ -40,7 +40,7 @@ import h5py
 import numpy as np
 
 from polysq_cli import __version__
-from polysq_cli.io.durable import fsync_dir, fsync_file
+from polysq_cli.io.durable import fsync_dir, fsync_file, one_line, temporary_name
 from polysq_cli.state.particles import ACTIVE, DISCHARGED, WAITING
 
 FORMAT = "polysq-trajectory"
@@ -76,7 +76,7 @@ class TrajectoryWriter:
         self.path.parent.mkdir(parents=True, exist_ok=True)
         # Built under a temporary name and moved into place complete: a process killed while
         # HDF5 writes the new file's header never leaves an unreadable trajectory.h5.
-        tmp = _temporary(self.path)
+        tmp = temporary_name(self.path)
         try:
             f = self._new_file(tmp, static)
             try:
@@ -156,12 +156,12 @@ class TrajectoryWriter:
         try:
             src = h5py.File(path, "r")
         except OSError as exc:
-            raise ValueError(f"trajectory {path} cannot be opened: {_one_line(exc)}") from None
+            raise ValueError(f"trajectory {path} cannot be opened: {one_line(exc)}") from None
         self = cls.__new__(cls)
         self.path = path
         self.flush_every = max(1, int(flush_every))
         self._f = None
-        tmp = _temporary(path)
+        tmp = temporary_name(path)
         try:
             with src:
                 if src.attrs.get("format") != FORMAT or "frames" not in src:
@@ -175,7 +175,7 @@ class TrajectoryWriter:
                     raise ValueError(f"trajectory {path} holds {self.n} particles, this scene "
                                      f"has {n}")
                 fr = src["frames"]
-                complete = min(fr[name].shape[0] for name in ("time", *FRAME_FIELDS))
+                complete = complete_frames(fr)
                 times = fr["time"][:complete]
                 if np.any(np.diff(times) <= 0):
                     raise ValueError(f"trajectory {path}: frame times are not increasing")
@@ -198,7 +198,7 @@ class TrajectoryWriter:
                 self._f.close()
             tmp.unlink(missing_ok=True)
             if isinstance(exc, (OSError, KeyError)):
-                raise ValueError(f"trajectory {path} is damaged: {_one_line(exc)}") from None
+                raise ValueError(f"trajectory {path} is damaged: {one_line(exc)}") from None
             raise
         fsync_dir(path.parent)
         self._last_time = float(times[keep - 1]) if keep else -np.inf
@@ -256,14 +256,10 @@ class TrajectoryWriter:
         self.close()
 
 
-def _one_line(exc: BaseException) -> str:
-    text = str(exc).strip().splitlines()
-    return text[0] if text else type(exc).__name__
-
-
-def _temporary(path: Path) -> Path:
-    """The temporary name under which ``path`` is built before it replaces ``path``."""
-    return path.with_name(f".{path.name}.{os.getpid()}.tmp")
+def complete_frames(frames: h5py.Group) -> int:
+    """The number of complete frames of a trajectory's /frames group: the shortest of its
+    datasets (a writer killed in a flush may leave one of them a frame longer)."""
+    return min(frames[name].shape[0] for name in ("time", *FRAME_FIELDS))
 
 
 def _read_static(ds: h5py.Dataset) -> np.ndarray:
@@ -292,7 +288,7 @@ def read_trajectory(path) -> dict:
         out["static"] = static
         fr = f["frames"]
         # A writer killed in a flush may leave one dataset a frame longer than the others.
-        complete = min(fr[name].shape[0] for name in ("time", *FRAME_FIELDS))
+        complete = complete_frames(fr)
         out["time"] = fr["time"][:complete]
         for name in FRAME_FIELDS:
             out[name] = fr[name][:complete]

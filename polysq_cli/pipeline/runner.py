@@ -29,7 +29,6 @@ import json
 import math
 import os
 import platform
-import tempfile
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -45,6 +44,7 @@ from polysq_cli.engine.scene import Scene, scene_from_case
 from polysq_cli.geometry.mesh import orifice_z
 from polysq_cli.io.checkpoint import (CHECKPOINT_NAME, PREV_SUFFIX, load_checkpoint,
                                       save_checkpoint)
+from polysq_cli.io.durable import one_line, write_atomic
 from polysq_cli.io.series import SeriesWriter
 from polysq_cli.io.trajectory import TrajectoryWriter
 from polysq_cli.pipeline.guard import GuardStop, StateGuard
@@ -61,15 +61,6 @@ GUARD_CHECKPOINT = "guard.h5"
 class RunError(Exception):
     """A run that cannot proceed (locked folder, unwritable output, a damaged checkpoint, a bed
     that does not fit): one line for the user."""
-
-
-def write_atomic(path: Path, text: str) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    with os.fdopen(fd, "w") as fh:
-        fh.write(text)
-        fh.flush()
-        os.fsync(fh.fileno())
-    os.replace(tmp, path)
 
 
 def stage_hashes(case: Case) -> list[str]:
@@ -147,12 +138,7 @@ def run_case(case: Case, *, force: bool = False, progress=None, log=None) -> lis
             return _run_locked(case, folder, force, progress, log)
     except OSError as exc:  # disk full, permissions changed under a running case, ...
         where = exc.filename or folder
-        raise RunError(f"{where}: {exc.strerror or _first_line(exc)}") from None
-
-
-def _first_line(exc: BaseException) -> str:
-    text = str(exc).strip().splitlines()
-    return text[0] if text else type(exc).__name__
+        raise RunError(f"{where}: {exc.strerror or one_line(exc)}") from None
 
 
 def _remove_stale_temporaries(folder: Path) -> None:
@@ -289,8 +275,8 @@ def _run_stage(case, scene, stage, sdir: Path, h: str, previous_final, force, pr
             load_checkpoint(path, scene, config_hash=h_prev, stage=name_prev)
         counters = Counters(start_step=scene.step)
         for stale in ("series.csv", "discharge.csv", "trajectory.h5", "summary.json",
-                      "done.json", "checkpoint.h5", "checkpoint.h5.prev", GUARD_CHECKPOINT,
-                      "guard.json"):
+                      "done.json", CHECKPOINT_NAME, CHECKPOINT_NAME + PREV_SUFFIX,
+                      GUARD_CHECKPOINT, "guard.json"):
             (sdir / stale).unlink(missing_ok=True)
     n = scene.particles.n
     if resumed:
@@ -372,8 +358,8 @@ def _run_stage(case, scene, stage, sdir: Path, h: str, previous_final, force, pr
                 newton_failures=counters.newton_failures,
                 newton_iterations=counters.newton_iterations, summary=summary)
     write_atomic(sdir / "done.json", json.dumps(done, indent=2))
-    for spent in ("checkpoint.h5", "checkpoint.h5.prev", "final.h5.prev", GUARD_CHECKPOINT,
-                  "guard.json"):
+    for spent in (CHECKPOINT_NAME, CHECKPOINT_NAME + PREV_SUFFIX, "final.h5" + PREV_SUFFIX,
+                  GUARD_CHECKPOINT, "guard.json"):
         (sdir / spent).unlink(missing_ok=True)
     _log(log, f"{stage.name}: {counters.finished} after {done['sim_time_s']:.4g} s simulated, "
               f"{wall:.1f} s wall")

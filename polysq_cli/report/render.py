@@ -39,6 +39,7 @@ import numpy as np
 import yaml
 
 from polysq_cli import __version__
+from polysq_cli.io.durable import one_line
 from polysq_cli.report import ReportError
 from polysq_cli.report.tessellate import (DEFAULT_RESOLUTION, geometric_pose, place_meshes,
                                           shape_meshes)
@@ -90,7 +91,7 @@ class RunFolder:
             raise ReportError(f"run folder {self.path}: {CONFIG_NAME} is missing; give a folder "
                               "made by `polysq run`") from None
         except (OSError, UnicodeDecodeError, yaml.YAMLError) as exc:
-            raise ReportError(f"{config}: cannot be read: {_one_line(exc)}") from None
+            raise ReportError(f"{config}: cannot be read: {one_line(exc)}") from None
         if not isinstance(self.config, dict):
             raise ReportError(f"{config}: not a resolved case (expected a mapping)")
         self.case_name = str(self.config.get("name", self.path.name))
@@ -124,7 +125,7 @@ class RunFolder:
             return validate_data(Geometry, self.config.get("geometry", {}))
         except ValueError as exc:
             raise ReportError(f"{self.path / CONFIG_NAME}: geometry is not valid: "
-                              f"{_one_line(exc)}") from None
+                              f"{one_line(exc)}") from None
 
 
 class StageTrajectory:
@@ -135,7 +136,7 @@ class StageTrajectory:
     """
 
     def __init__(self, stage: Stage):
-        from polysq_cli.io.trajectory import FORMAT
+        from polysq_cli.io.trajectory import FORMAT, complete_frames
 
         self.stage = stage
         self.path = stage.path / TRAJECTORY_NAME
@@ -149,12 +150,10 @@ class StageTrajectory:
                 fr = f["frames"]
                 # A writer killed in a flush may leave any frame dataset one frame longer than
                 # the others (io.trajectory): only the frames all of them hold are complete.
-                complete = min(fr[name].shape[0] for name in ("time", "pos", "quat", "vel",
-                                                                 "status"))
-                self.time = fr["time"][:complete]
+                self.time = fr["time"][:complete_frames(fr)]
                 self.static = {name: ds[()] for name, ds in f["static"].items()}
         except (OSError, KeyError) as exc:
-            raise ReportError(f"{self.path} cannot be read: {_one_line(exc)}") from None
+            raise ReportError(f"{self.path} cannot be read: {one_line(exc)}") from None
         if self.time.shape[0] == 0:
             raise ReportError(f"stage {stage.name}: {self.path} holds no frames yet")
 
@@ -170,7 +169,7 @@ class StageTrajectory:
                 fr = f["frames"]
                 out = {name: fr[name][k] for name in ("pos", "quat", "vel", "status")}
         except (OSError, KeyError) as exc:
-            raise ReportError(f"{self.path} cannot be read: {_one_line(exc)}") from None
+            raise ReportError(f"{self.path} cannot be read: {one_line(exc)}") from None
         out["time"] = float(self.time[k])
         return out
 
@@ -190,11 +189,6 @@ def pick_frame(times: np.ndarray, time: float | None) -> int:
         raise ReportError(f"time = {time!r} s: outside the frames of this stage; choose a time "
                           f"in [{times[0]:.6g}, {times[-1]:.6g}] s")
     return int(np.argmin(np.abs(times - t)))
-
-
-def _one_line(exc: BaseException) -> str:
-    text = str(exc).strip().splitlines()
-    return text[0] if text else type(exc).__name__
 
 
 def write_atomic_bytes(path: Path, write) -> None:

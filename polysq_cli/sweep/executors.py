@@ -35,7 +35,8 @@ from pathlib import Path
 from typing import Callable
 
 from polysq_cli.config.load import resolved_yaml
-from polysq_cli.pipeline.runner import stage_hashes, write_atomic
+from polysq_cli.io.durable import write_atomic
+from polysq_cli.pipeline.runner import stage_hashes
 from polysq_cli.sweep.expand import SweepCase, SweepPlan
 
 PENDING, RUNNING, DONE, FAILED = "pending", "running", "done", "failed"

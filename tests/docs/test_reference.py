@@ -252,16 +252,21 @@ CASE_EDITS = {
 }
 
 
+def _accepts(load, error) -> bool:
+    """Whether ``load()`` accepts its input (False when it raises ``error``)."""
+    try:
+        load()
+    except error:
+        return False
+    return True
+
+
 @pytest.mark.parametrize("name", list(CASE_EDITS))
 def test_json_schema_agrees_with_the_loader_on_cases(validator, name):
     path, value, valid = CASE_EDITS[name]
     data = _edit(QUICKSTART, path, value)
     schema_ok = validator.is_valid(data)
-    try:
-        parse_case(json.dumps(data), "case.yaml")
-        loader_ok = True
-    except CaseError:
-        loader_ok = False
+    loader_ok = _accepts(lambda: parse_case(json.dumps(data), "case.yaml"), CaseError)
     assert schema_ok == loader_ok == valid, (name, schema_ok, loader_ok)
 
 
@@ -281,11 +286,7 @@ def test_json_schema_agrees_with_the_loader_on_sweeps(validator, name):
     path, value, valid = SWEEP_EDITS[name]
     data = _edit(SWEEP, path, value)
     schema_ok = validator.is_valid(data)
-    try:
-        validate_data(Sweep, data)
-        loader_ok = True
-    except ValidationError:
-        loader_ok = False
+    loader_ok = _accepts(lambda: validate_data(Sweep, data), ValidationError)
     assert schema_ok == loader_ok == valid, (name, schema_ok, loader_ok)
 
 
