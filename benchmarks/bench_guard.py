@@ -3,16 +3,18 @@
     .venv/bin/python benchmarks/bench_guard.py [--particles 1500] [--shapes sphere,pebble]
 
 A settled bed (benchmarks/bench_throughput.py) is advanced in blocks of steps from copies of the
-same state, with and without the guard as the stage loop runs it: ``after_step`` after every step and ``check``
-every ``check_interval`` (default Guard settings; the walls are the bed's planes). Both variants
-have a per-step callback (the stage loop always has one for its counters). Reported: the best
-block time per step of each, and the guard's share. One thread.
+same state, with and without the guard as the stage loop runs it: the steps between two scans in
+one kernel call that stops after a step whose overlap exceeds the guard's limit, then
+``after_step`` and, every ``check_interval``, ``check`` (default Guard settings; the walls are
+the bed's planes). Both variants split the steps into the same calls. Reported: the best block
+time per step of each, and the guard's share. One thread.
 """
 
 from __future__ import annotations
 
 import argparse
 import copy
+import math
 import time
 
 import numba
@@ -37,24 +39,28 @@ def main() -> None:
         settle(scene, 0.04)
         guard = StateGuard.for_stage(Guard(), scene, "bench", rayleigh_step())
 
-        def guarded(sc, st):
-            guard.after_step(sc, st)
-            if sc.step % guard.period == 0:
-                guard.check(sc)
+        def stage_loop(sc, steps, with_guard):
+            """The stage loop's calls: up to the next scan, then the guard's tests."""
+            end = sc.step + steps
+            while sc.step < end:
+                k = min(end, (sc.step // guard.period + 1) * guard.period) - sc.step
+                st = advance(sc, k, stop_overlap=guard.max_overlap_ratio if with_guard
+                             else math.inf)
+                if with_guard:
+                    guard.after_step(sc, st)
+                    if sc.step % guard.period == 0:
+                        guard.check(sc)
 
-        def plain(sc, st):  # the stage loop's own per-step counter update, kept in both
-            pass
-
-        advance(scene, 5, on_step=guarded)  # compile and warm
+        stage_loop(scene, 5, True)  # compile and warm
         times = {"off": [], "on": []}
         for _ in range(args.blocks):
             # Both variants start from copies of one state, so they do the same work
             # (neighbour rebuilds included) and differ only by the guard.
             start = copy.deepcopy(scene)
-            for key, hook in (("off", plain), ("on", guarded)):
+            for key in ("off", "on"):
                 run = copy.deepcopy(start)
                 t = time.perf_counter()
-                advance(run, args.block, on_step=hook)
+                stage_loop(run, args.block, key == "on")
                 times[key].append((time.perf_counter() - t) / args.block)
             advance(scene, args.block)
         off, on = min(times["off"]), min(times["on"])

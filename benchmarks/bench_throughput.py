@@ -86,13 +86,13 @@ def settle(scene: Scene, seconds: float) -> None:
 def time_steps(scene: Scene, steps: int) -> tuple[float, float]:
     """Seconds per step and mean contacts (particle pairs + walls) over ``steps`` steps."""
     contacts = []
-
-    def count(sc, st):
-        contacts.append(st.contacts + st.wall_contacts)
-
     advance(scene, 5)  # warm caches after any thread-count change
+    blocks = 10  # contacts sampled at the end of each block (a callback per step would time
+    # the one-step-per-call path instead of the production one)
     t = time.perf_counter()
-    advance(scene, steps, on_step=count)
+    for b in range(blocks):
+        st = advance(scene, steps // blocks + (1 if b < steps % blocks else 0))
+        contacts.append(st.contacts + st.wall_contacts)
     return (time.perf_counter() - t) / steps, float(np.mean(contacts))
 
 

@@ -1,33 +1,55 @@
-"""One force evaluation: poses, broad phase, contact geometry per pair class, contact law,
-walls, reduction (DESIGN.md §3 operation list). Gravity is applied by the integrator.
+"""Force evaluations and time steps of a scene, through one jitted kernel (kernels.stepper).
 
-Python dispatches once per pair class per step; kernels of classes absent from the scene are
-never called (DESIGN.md rule 3).
+Python prepares the kernel's array tuples, and does what needs allocation or plain Python: the
+neighbour list and mesh candidate builds (when the kernel reports that a particle moved more than
+half the skin), growing the wall-contact buffers, and turning counters into ``StepStats``. The
+kernel runs the steps between such events (DESIGN.md §3 operation list) and dispatches each pair
+class to its own geometry kernel; kernels of classes absent from the scene are never called
+(DESIGN.md rule 3). Gravity is applied by the integrator.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
-from polysq_cli.engine.dispatch import PAIR_GEOMETRY, pair_class
+from polysq_cli.engine.cached import CacheLoaded
+from polysq_cli.engine.dispatch import pair_class
 from polysq_cli.engine.scene import Scene
-from polysq_cli.kernels.broadphase import build_pairs, needs_rebuild
-from polysq_cli.kernels.constants import N_HIST, ST_CONVERGED, ST_SEPARATED
-from polysq_cli.kernels.geom_mesh import mesh_contacts
-from polysq_cli.kernels.geom_wall import geom_planes
+from polysq_cli.kernels.broadphase import build_pairs
+from polysq_cli.kernels.constants import N_HIST
+from polysq_cli.kernels.geom_mesh import (N_FACE_VALUES, N_SLOT_VALUES, N_SLOTS, _topology,
+                                          candidate_lists)
 from polysq_cli.kernels.history import carry_history
-from polysq_cli.kernels.integrate import angular_velocity
-from polysq_cli.kernels.law_hertz_mindlin import (law_hertz_mindlin, law_hertz_mindlin_wall,
-                                                  reduce_forces, reduce_wall_forces)
-from polysq_cli.kernels.pose import geometric_pose
+from polysq_cli.kernels.stepper import (F_MAX_RATIO, N_FSTATS, N_STATS, RUN_DONE, RUN_GROW_MESH,
+                                        RUN_GROW_PLANES, RUN_OVERLAP, RUN_REBUILD, S_CONTACTS,
+                                        S_FAILURES, S_ITERATIONS, S_SLIDING, S_STEPS,
+                                        S_SUM_FAILURES, S_SUM_ITERATIONS, S_WALL_CONTACTS,
+                                        S_WORST_I, S_WORST_J, S_WORST_KIND, S_WORST_WALL,
+                                        WORST_MESH, WORST_PLANE)
+from polysq_cli.kernels.stepper import run_steps as _run_steps_kernel
 from polysq_cli.state.particles import ACTIVE
+
+# Called only as loaded from numba's cache: the same bits in every process (engine.cached).
+run_steps = CacheLoaded(_run_steps_kernel)
+
+
+def _start_threads() -> None:
+    """Start numba's thread pool before the first kernel call. ``run_steps`` is cached and
+    calls parallel kernels; loaded from the cache it does not start the pool itself and
+    segfaults in the first parallel region (numba issue #8578, open in 0.68). This is the call
+    numba's own reload hook for parallel functions makes."""
+    from numba.np.ufunc.parallel import _launch_threads
+
+    _launch_threads()
 
 
 @dataclass
 class StepStats:
-    """Counters of one force evaluation (summed into series.csv by the stages)."""
+    """Counters of one force evaluation (the last of an ``advance``), plus the Newton counters
+    summed over every step of that call (the stages add them to their totals)."""
 
     contacts: int = 0
     wall_contacts: int = 0
@@ -39,202 +61,339 @@ class StepStats:
     worst_i: int = -1
     worst_j: int = -1
     worst_wall: str = ""
-
-    def note_overlap(self, ratios: np.ndarray, i: np.ndarray, j: np.ndarray | None = None,
-                     wall=None) -> None:
-        """Keep the largest of ``ratios`` (overlap / r_eq of the smaller body) and its bodies:
-        particles ``i[k]`` and ``j[k]``, or particle ``i[k]`` and the wall named ``wall(k)``."""
-        k = int(np.argmax(ratios))
-        if ratios[k] > self.max_overlap_ratio:
-            self.max_overlap_ratio = float(ratios[k])
-            self.worst_i = int(i[k])
-            self.worst_j = int(j[k]) if j is not None else -1
-            self.worst_wall = wall(k) if wall is not None else ""
+    steps: int = 0  # steps completed by the call
+    total_newton_failures: int = 0
+    total_newton_iterations: int = 0
 
 
 def _work(scene: Scene, name: str, shape: tuple, dtype=np.float64) -> np.ndarray:
-    """A work array of ``shape`` kept on the scene between steps: reallocated (with room to
-    grow by half) only when a larger one is needed, so a step allocates nothing in the common
-    case. Contents are whatever the last step left; callers write what they read."""
+    """A work array of at least ``shape`` kept on the scene between steps: reallocated (with
+    room to grow by half) only when a larger one is needed, so a step allocates nothing in the
+    common case. The whole buffer is returned (the kernels take capacity buffers); contents are
+    whatever the last step left."""
     buf = scene.scratch.get(name)
     if buf is None or buf.shape[0] < shape[0] or buf.shape[1:] != shape[1:] or \
             buf.dtype != dtype:
-        buf = np.empty((max(shape[0], int(1.5 * shape[0]) + 16),) + shape[1:], dtype)
+        buf = np.zeros((max(shape[0], int(1.5 * shape[0]) + 16),) + shape[1:], dtype)
         scene.scratch[name] = buf
-    return buf[:shape[0]]
+    return buf
 
 
-def _rebuild(scene: Scene, origin: np.ndarray, active: np.ndarray) -> None:
+def _rebuild(scene: Scene, active: np.ndarray) -> None:
+    """New pair list (history carried) and mesh candidates at the current origins."""
     c = scene.contacts
     p = scene.particles
+    origin = scene.origin
     radius = scene.shapes.r_bound[p.shape_id]
     new_i, new_j = build_pairs(origin, radius, active, scene.skin)
     new_hist = np.zeros((new_i.size, N_HIST))
     carry_history(c.pair_i, c.pair_j, c.hist, new_i, new_j, new_hist)
     c.pair_i, c.pair_j, c.hist = new_i, new_j, new_hist
     c.pair_class = pair_class(scene.shapes.shape_class, p.shape_id, new_i, new_j)
-    scene.scratch.pop("class_rows", None)  # recomputed from the new list on first use
     c.origin_at_build = origin.copy()
     c.active_at_build = active.copy()
     c.rebuilds += 1
 
 
-def compute_forces(scene: Scene) -> StepStats:
-    """Fill particles.force / torque (and omega) for the current state."""
-    p = scene.particles
-    stats = StepStats()
-    n = p.n
-    active = p.status == ACTIVE
-    p.force[:] = 0.0
-    p.torque[:] = 0.0
-    angular_velocity(p.quat, p.angmom, p.inertia, p.omega)
-    if scene.origin is None or scene.origin.shape[0] != n:
-        scene.origin = np.zeros((n, 3))
-        scene.rot = np.zeros((n, 9))
-    geometric_pose(p.pos, p.quat, p.shape_id, scene.shapes.centroid, scene.shapes.q_principal,
-                   scene.origin, scene.rot)
+def _class_rows(scene: Scene, active: np.ndarray, all_active: bool):
+    """(rows sorted by pair class, class offsets (5,), rows the law evaluates): all rows, or
+    those of two active particles (stale rows of removed particles are not evaluated)."""
     c = scene.contacts
-    if c.origin_at_build is None or c.origin_at_build.shape[0] != n or needs_rebuild(
-            scene.origin, c.origin_at_build, active, c.active_at_build, scene.skin):
-        _rebuild(scene, scene.origin, active)
-    _particle_pairs(scene, active, stats)
-    if scene.planes.point.shape[0]:
-        _plane_contacts(scene, active, stats)
-    if scene.walls is not None and scene.walls.triangles.shape[0]:
-        _mesh_contacts(scene, active, stats)
-    return stats
+    cached = scene.scratch.get("class_rows")
+    if cached is None or cached[0] is not c.pair_class:
+        order = np.argsort(c.pair_class, kind="stable").astype(np.int64)
+        start = np.zeros(5, np.int64)
+        np.cumsum(np.bincount(c.pair_class, minlength=4)[:4], out=start[1:])
+        cached = (c.pair_class, order, start, np.arange(c.pair_i.size, dtype=np.int64))
+        scene.scratch["class_rows"] = cached
+    _, order, start, every = cached
+    if all_active:
+        return order, start, every
+    live = active[c.pair_i] & active[c.pair_j]
+    keep = live[order]
+    counts = np.bincount(c.pair_class[order[keep]], minlength=4)[:4]
+    start = np.zeros(5, np.int64)
+    np.cumsum(counts, out=start[1:])
+    return np.ascontiguousarray(order[keep]), start, np.flatnonzero(live).astype(np.int64)
 
 
-def _particle_pairs(scene: Scene, active: np.ndarray, stats: StepStats) -> None:
-    p = scene.particles
-    c = scene.contacts
-    m = c.pair_i.size
-    if m == 0:
-        return
-    # Rows of each pair class, fixed until the next rebuild (or checkpoint restore).
-    if "class_rows" not in scene.scratch:
-        scene.scratch["class_rows"] = {klass: rows for klass in PAIR_GEOMETRY
-                                       if (rows := np.flatnonzero(c.pair_class == klass)).size}
-    live = None if active.all() else active[c.pair_i] & active[c.pair_j]
-    touch = _work(scene, "touch", (m,), np.bool_)
-    overlap = _work(scene, "overlap", (m,))
-    normal = _work(scene, "normal", (m, 3))
-    point = _work(scene, "point", (m, 3))
-    status = _work(scene, "status", (m,), np.int64)
-    iters = _work(scene, "iters", (m,), np.int64)
-    touch[:] = False
-    iters[:] = 0
-    status[:] = ST_SEPARATED
-    sh = scene.shapes
-    for klass, rows in scene.scratch["class_rows"].items():
-        if live is not None:
-            rows = rows[live[rows]]
-            if rows.size == 0:
-                continue
-        stats.newton_failures += PAIR_GEOMETRY[klass](
-            rows, c.pair_i, c.pair_j, scene.origin, scene.rot, p.shape_id, sh.semi_axes,
-            sh.blockiness, sh.r_bound, c.hist, scene.newton_tol, scene.newton_max_iter, touch,
-            overlap, normal, point, status, iters)
-    stats.newton_iterations += int(iters.sum())
-    # Non-converged rows carry no force (counted above); stale rows of inactive particles are
-    # not evaluated at all.
-    touch &= status == ST_CONVERGED
-    rows = np.arange(m, dtype=np.int64) if live is None else np.flatnonzero(live)
-    force = _work(scene, "force", (m, 3))
-    torque_i = _work(scene, "torque_i", (m, 3))
-    torque_j = _work(scene, "torque_j", (m, 3))
-    stats.sliding += law_hertz_mindlin(rows, c.pair_i, c.pair_j, touch, overlap, normal, point,
-                                       p.pos, p.vel, p.omega, p.quat, p.mass, p.inertia, p.r_eq,
-                                       p.material_id,
-                                       scene.pair_params, c.hist, scene.dt, force, torque_i,
-                                       torque_j)
-    contact_rows = np.flatnonzero(touch)
-    reduce_forces(c.pair_i, c.pair_j, contact_rows, force, torque_i, torque_j, p.force, p.torque)
-    stats.contacts += contact_rows.size
-    if contact_rows.size:
-        ci = c.pair_i[contact_rows]
-        cj = c.pair_j[contact_rows]
-        stats.note_overlap(overlap[contact_rows] / np.minimum(p.r_eq[ci], p.r_eq[cj]), ci, cj)
-
-
-def _plane_contacts(scene: Scene, active: np.ndarray, stats: StepStats) -> None:
-    p = scene.particles
-    pl = scene.planes
-    sh = scene.shapes
-    n, P = p.n, pl.point.shape[0]
-    # Room for every particle on two walls; a corner-packed scene that needs more retries.
-    cap = 2 * n
-    while True:
-        wp = _work(scene, "plane_p", (cap,), np.int64)
-        ww = _work(scene, "plane_w", (cap,), np.int64)
-        ov = _work(scene, "plane_overlap", (cap,))
-        pts = _work(scene, "plane_point", (cap, 3))
-        k = geom_planes(scene.origin, scene.rot, p.shape_id, sh.shape_class, sh.semi_axes,
-                        sh.blockiness, sh.r_bound, active, pl.point, pl.normal, pl.active, wp,
-                        ww, ov, pts)
-        if k >= 0:
-            break
-        cap = n * P
-    wp, ww, ov, pts = wp[:k].copy(), ww[:k].copy(), ov[:k], pts[:k]
-    c = scene.contacts
-    hist = np.zeros((k, N_HIST))
-    carry_history(c.wall_p, c.wall_w, c.wall_hist, wp, ww, hist)
-    c.wall_p, c.wall_w, c.wall_hist = wp, ww, hist
-    if k == 0:
-        return
-    rows = np.arange(k, dtype=np.int64)
-    touch = np.ones(k, bool)
-    nrm = pl.normal[ww]
-    force = np.zeros((k, 3))
-    torque = np.zeros((k, 3))
-    stats.sliding += law_hertz_mindlin_wall(rows, wp, ww, touch, ov, nrm, pts, p.pos, p.vel,
-                                            p.omega, p.quat, p.mass, p.inertia, p.r_eq,
-                                            p.material_id, pl.velocity, pl.material,
-                                            scene.pair_params, hist, scene.dt, force, torque)
-    wall_total = np.zeros((P, 3))
-    reduce_wall_forces(wp, ww, rows, force, torque, p.force, p.torque, wall_total)
-    stats.wall_contacts += k
-    stats.note_overlap(ov / p.r_eq[wp], wp, wall=lambda r: f"plane {int(ww[r])}")
-
-
-# History key of a mesh feature: kind (face, edge, vertex) above the feature index.
-_FEATURE_STRIDE = 1 << 40
-
-
-def _mesh_contacts(scene: Scene, active: np.ndarray, stats: StepStats) -> None:
-    """Face, edge and vertex contacts with the triangle-mesh walls (geom_mesh); each feature is
-    counted once, history is carried per (particle, feature)."""
-    p = scene.particles
+def _mesh_tuple(scene: Scene):
+    """The walls' arrays and candidate triangles (``mesh`` tuple of kernels.stepper): the
+    candidates are the triangles within r_bound + skin of each particle's origin at the last
+    neighbour build, valid while the pair list is (a particle moving less than skin / 2 cannot
+    reach a triangle left out); recomputed when the walls' activity changes."""
     walls = scene.walls
-    res = mesh_contacts(walls, scene.shapes, scene.origin, scene.rot, p.shape_id, active,
-                        tol=scene.newton_tol, max_iter=scene.newton_max_iter)
-    stats.newton_failures += res["n_failed"]
-    key = res["kind"] * _FEATURE_STRIDE + res["feature"]
-    order = np.lexsort((key, res["particle"]))
-    wp = res["particle"][order].astype(np.int64)
-    wk = key[order].astype(np.int64)
     c = scene.contacts
-    hist = np.zeros((wp.size, N_HIST))
-    carry_history(c.mesh_p, c.mesh_key, c.mesh_hist, wp, wk, hist)
-    c.mesh_p, c.mesh_key, c.mesh_hist = wp, wk, hist
-    k = wp.size
-    if k == 0:
-        return
-    ww = walls.wall_id[res["triangle"][order]].astype(np.int64)
-    ov = res["overlap"][order]
-    nrm = res["normal"][order]
-    pts = res["point"][order]
-    rows = np.arange(k, dtype=np.int64)
-    force = np.zeros((k, 3))
-    torque = np.zeros((k, 3))
-    wall_material = np.full(len(walls.names), scene.wall_material, np.int64)
-    stats.sliding += law_hertz_mindlin_wall(rows, wp, ww, np.ones(k, bool), ov, nrm, pts, p.pos,
-                                            p.vel, p.omega, p.quat, p.mass, p.inertia, p.r_eq,
-                                            p.material_id, np.asarray(walls.velocity, float),
-                                            wall_material, scene.pair_params, hist, scene.dt,
-                                            force, torque)
-    wall_total = np.zeros((len(walls.names), 3))
-    reduce_wall_forces(wp, ww, rows, force, torque, p.force, p.torque, wall_total)
-    scene.wall_force = wall_total
-    stats.wall_contacts += k
-    stats.note_overlap(ov / p.r_eq[wp], wp, wall=lambda r: walls.names[int(ww[r])])
+    n = scene.particles.n
+    topo = _topology(walls)
+    tri_active, vstart, vedge, coplanar_cos, region = topo
+    cached = scene.scratch.get("mesh_candidates")
+    if cached is None or cached[0] is not topo or cached[1] is not c.origin_at_build:
+        if c.origin_at_build is None or c.origin_at_build.shape[0] != n:
+            cand = (np.zeros(n + 1, np.int64), np.zeros(0, np.int64))  # a rebuild comes first
+        else:
+            cand = candidate_lists(walls, c.origin_at_build,
+                                   scene.particles.shape_id, scene.shapes.r_bound,
+                                   c.active_at_build, pad=scene.skin)
+        cached = (topo, c.origin_at_build, cand)
+        scene.scratch["mesh_candidates"] = cached
+    cand_start, cand_tri = cached[2]
+    wall_material = scene.scratch.get("wall_material")
+    if wall_material is None or wall_material.shape[0] != len(walls.names) or \
+            wall_material[0] != scene.wall_material:
+        wall_material = np.full(len(walls.names), scene.wall_material, np.int64)
+        scene.scratch["wall_material"] = wall_material
+    return (walls.vertices, walls.triangles, walls.normals, tri_active, walls.edges,
+            walls.edge_triangles, walls.triangle_edges, walls.edge_convex, walls.vertex_convex,
+            walls.edge_owner, walls.vertex_owner, vstart, vedge, region,
+            np.ascontiguousarray(walls.wall_id, np.int64),
+            np.ascontiguousarray(walls.velocity, np.float64), wall_material, cand_start,
+            cand_tri, np.array([coplanar_cos]))
+
+
+def _no_mesh():
+    z3 = np.zeros((0, 3))
+    zi = np.zeros(0, np.int64)
+    zi2 = np.zeros((0, 2), np.int64)
+    zb = np.zeros(0, np.bool_)
+    return (z3, np.zeros((0, 3), np.int64), z3, zb, zi2, zi2, np.zeros((0, 3), np.int64), zb,
+            zb, zi, zi, np.zeros(1, np.int64), zi, zi, zi, z3, zi, np.zeros(1, np.int64), zi,
+            np.zeros(1))
+
+
+class _Run:
+    """The kernel's argument tuples for one ``advance`` / ``compute_forces`` call, and the
+    bookkeeping between its kernel calls."""
+
+    def __init__(self, scene: Scene):
+        _start_threads()
+        self.scene = scene
+        p = scene.particles
+        n = p.n
+        self.active = np.ascontiguousarray(p.status == ACTIVE)
+        self.all_active = bool(self.active.all())
+        if scene.origin is None or scene.origin.shape[0] != n:
+            scene.origin = np.zeros((n, 3))
+            scene.rot = np.zeros((n, 9))
+        self.part = (p.pos, p.vel, p.quat, p.angmom, p.force, p.torque, p.omega, p.mass,
+                     p.inertia, p.r_eq, p.material_id, p.shape_id, self.active)
+        sh = scene.shapes
+        self.shp = (np.ascontiguousarray(sh.shape_class, np.int64), sh.semi_axes, sh.blockiness,
+                    sh.r_bound, sh.centroid, sh.q_principal)
+        self.pose = (scene.origin, scene.rot)
+        pl = scene.planes
+        self.planes = (pl.point, pl.normal, np.ascontiguousarray(pl.active, np.bool_),
+                       np.ascontiguousarray(pl.material, np.int64), pl.velocity)
+        self.has_mesh = scene.walls is not None and len(scene.walls.triangles) > 0
+        self.counts = np.zeros(2, np.int64)
+        self.stats = np.zeros(N_STATS, np.int64)
+        self.fstats = np.zeros(N_FSTATS)
+        self.plane_cap = 2 * n
+        self.mesh_cap = 2 * n + 16
+        self._load_walls_lists()
+        self._pairs_changed()
+
+    # -- the pair list --------------------------------------------------------------------------
+    def _pairs_changed(self) -> None:
+        s = self.scene
+        c = s.contacts
+        n = s.particles.n
+        m = c.pair_i.size
+        if c.origin_at_build is None or c.origin_at_build.shape[0] != n:
+            # Never built: "moved infinitely far, nothing active at the build" asks for one.
+            self.build = (np.full((n, 3), np.nan), np.zeros(n, np.bool_))
+        else:
+            self.build = (c.origin_at_build, np.ascontiguousarray(c.active_at_build, np.bool_))
+        rows, start, law_rows = _class_rows(s, self.active, self.all_active)
+        self.pairs = (c.pair_i, c.pair_j, c.hist, rows, start, law_rows)
+        self.pscr = (_work(s, "touch", (m,), np.bool_), _work(s, "overlap", (m,)),
+                     _work(s, "normal", (m, 3)), _work(s, "point", (m, 3)),
+                     _work(s, "status", (m,), np.int64), _work(s, "iters", (m,), np.int64),
+                     _work(s, "force", (m, 3)), _work(s, "torque_i", (m, 3)),
+                     _work(s, "torque_j", (m, 3)), _work(s, "contact_rows", (m,), np.int64))
+        self.mesh = _mesh_tuple(s) if self.has_mesh else _no_mesh()
+        self._mesh_buffers()
+
+    # -- wall-contact lists ---------------------------------------------------------------------
+    def _load_walls_lists(self) -> None:
+        c = self.scene.contacts
+        kp = c.wall_p.size
+        km = c.mesh_p.size
+        self.plane_cap = max(self.plane_cap, kp)
+        self.mesh_cap = max(self.mesh_cap, km)
+        self._plane_buffers()
+        self.pbuf[0][:kp] = c.wall_p
+        self.pbuf[1][:kp] = c.wall_w
+        self.pbuf[2][:kp] = c.wall_hist
+        self.counts[0] = kp
+        self._mesh_buffers()
+        self.mbuf[11][:km] = c.mesh_p
+        self.mbuf[12][:km] = c.mesh_key
+        self.mbuf[13][:km] = c.mesh_hist
+        self.counts[1] = km
+
+    def _plane_buffers(self) -> None:
+        s = self.scene
+        k = self.plane_cap
+        n_planes = s.planes.point.shape[0]
+        self.pbuf = (_work(s, "plane_old_p", (k,), np.int64),
+                     _work(s, "plane_old_w", (k,), np.int64),
+                     _work(s, "plane_old_hist", (k, N_HIST)),
+                     _work(s, "plane_p", (k,), np.int64), _work(s, "plane_w", (k,), np.int64),
+                     _work(s, "plane_overlap", (k,)), _work(s, "plane_point", (k, 3)),
+                     _work(s, "plane_hist", (k, N_HIST)), _work(s, "plane_normal", (k, 3)),
+                     _work(s, "plane_force", (k, 3)), _work(s, "plane_torque", (k, 3)),
+                     _arange(s, k), _ones(s, k), np.zeros((n_planes, 3)))
+
+    def _grow_planes(self) -> None:
+        """Room for every particle on every plane (always enough), keeping the old list."""
+        s = self.scene
+        k = self.counts[0]
+        old = (self.pbuf[0][:k].copy(), self.pbuf[1][:k].copy(), self.pbuf[2][:k].copy())
+        self.plane_cap = max(self.plane_cap + 1, s.particles.n * s.planes.point.shape[0])
+        self._plane_buffers()
+        for buf, arr in zip(self.pbuf[:3], old):
+            buf[:k] = arr
+
+    def _mesh_buffers(self) -> None:
+        s = self.scene
+        k = self.mesh_cap
+        n_cand = self.mesh[18].shape[0] if hasattr(self, "mesh") else 0
+        n_walls = len(s.walls.names) if self.has_mesh else 0
+        self.mbuf = (_work(s, "mesh_face", (n_cand, N_FACE_VALUES)),
+                     _work(s, "mesh_slot", (n_cand, N_SLOTS, N_SLOT_VALUES)),
+                     _work(s, "mesh_failed", (1,), np.int64),
+                     _work(s, "mesh_out_p", (k,), np.int64),
+                     _work(s, "mesh_out_kind", (k,), np.int64),
+                     _work(s, "mesh_out_feature", (k,), np.int64),
+                     _work(s, "mesh_out_tri", (k,), np.int64), _work(s, "mesh_out_overlap", (k,)),
+                     _work(s, "mesh_out_normal", (k, 3)), _work(s, "mesh_out_point", (k, 3)),
+                     _work(s, "mesh_order", (k,), np.int64),
+                     _work(s, "mesh_old_p", (k,), np.int64),
+                     _work(s, "mesh_old_key", (k,), np.int64),
+                     _work(s, "mesh_old_hist", (k, N_HIST)),
+                     _work(s, "mesh_p", (k,), np.int64), _work(s, "mesh_key", (k,), np.int64),
+                     _work(s, "mesh_w", (k,), np.int64), _work(s, "mesh_overlap", (k,)),
+                     _work(s, "mesh_normal", (k, 3)), _work(s, "mesh_point", (k, 3)),
+                     _work(s, "mesh_hist", (k, N_HIST)), _work(s, "mesh_force", (k, 3)),
+                     _work(s, "mesh_torque", (k, 3)), _arange(s, k), _ones(s, k),
+                     np.zeros((n_walls, 3)))
+
+    def _grow_mesh(self) -> None:
+        k = self.counts[1]
+        old = (self.mbuf[11][:k].copy(), self.mbuf[12][:k].copy(), self.mbuf[13][:k].copy())
+        self.mesh_cap = 2 * self.mesh_cap
+        self._mesh_buffers()
+        for buf, arr in zip(self.mbuf[11:14], old):
+            buf[:k] = arr
+
+    def _store_walls_lists(self) -> None:
+        c = self.scene.contacts
+        kp, km = int(self.counts[0]), int(self.counts[1])
+        c.wall_p = self.pbuf[0][:kp].copy()
+        c.wall_w = self.pbuf[1][:kp].copy()
+        c.wall_hist = self.pbuf[2][:kp].copy()
+        c.mesh_p = self.mbuf[11][:km].copy()
+        c.mesh_key = self.mbuf[12][:km].copy()
+        c.mesh_hist = self.mbuf[13][:km].copy()
+        if self.has_mesh:
+            self.scene.wall_force = self.mbuf[25].copy()
+
+    # -- running --------------------------------------------------------------------------------
+    def call(self, n_steps: int, stop_ratio: float) -> tuple[int, int, int, int]:
+        """Run the kernel until its ``n_steps`` are done (0: one force evaluation) or a step
+        exceeds ``stop_ratio``, handling rebuilds and buffer growth. Returns (steps done, code,
+        Newton failures and iterations summed over the steps)."""
+        s = self.scene
+        g = (float(s.gravity[0]), float(s.gravity[1]), float(s.gravity[2]))
+        done = failures = iterations = 0
+        half_done = False
+        while True:
+            code = run_steps(n_steps - done if n_steps else 0, half_done, s.dt, g, stop_ratio,
+                             self.part, self.shp, self.pose, self.pairs, self.pscr, self.planes,
+                             self.pbuf, self.mesh, self.mbuf, self.counts, self.build, s.skin,
+                             s.pair_params, s.newton_tol, s.newton_max_iter, self.stats,
+                             self.fstats)
+            steps = int(self.stats[S_STEPS])
+            done += steps
+            failures += int(self.stats[S_SUM_FAILURES])
+            iterations += int(self.stats[S_SUM_ITERATIONS])
+            if code in (RUN_DONE, RUN_OVERLAP):
+                break
+            # Mid-step: the first half of the next step is done, the evaluation was not.
+            half_done = n_steps > 0
+            if code == RUN_REBUILD:
+                _rebuild(s, self.active)
+                self._pairs_changed()
+            elif code == RUN_GROW_PLANES:
+                self._grow_planes()
+            elif code == RUN_GROW_MESH:
+                self._grow_mesh()
+        self._store_walls_lists()
+        s.step += done
+        s.time = s.step * s.dt
+        return done, code, failures, iterations
+
+    def stats_of(self, steps: int, failures: int, iterations: int) -> StepStats:
+        st = self.stats
+        kind = int(st[S_WORST_KIND])
+        w = int(st[S_WORST_WALL])
+        wall = ""
+        if kind == WORST_PLANE:
+            wall = f"plane {w}"
+        elif kind == WORST_MESH:
+            wall = self.scene.walls.names[w]
+        return StepStats(contacts=int(st[S_CONTACTS]), wall_contacts=int(st[S_WALL_CONTACTS]),
+                         newton_failures=int(st[S_FAILURES]),
+                         newton_iterations=int(st[S_ITERATIONS]), sliding=int(st[S_SLIDING]),
+                         max_overlap_ratio=float(self.fstats[F_MAX_RATIO]),
+                         worst_i=int(st[S_WORST_I]), worst_j=int(st[S_WORST_J]),
+                         worst_wall=wall, steps=steps, total_newton_failures=failures,
+                         total_newton_iterations=iterations)
+
+
+def _arange(scene: Scene, k: int) -> np.ndarray:
+    buf = scene.scratch.get("arange")
+    if buf is None or buf.shape[0] < k:
+        buf = np.arange(max(k, 16), dtype=np.int64)
+        scene.scratch["arange"] = buf
+    return buf
+
+
+def _ones(scene: Scene, k: int) -> np.ndarray:
+    buf = scene.scratch.get("ones")
+    if buf is None or buf.shape[0] < k:
+        buf = np.ones(max(k, 16), np.bool_)
+        scene.scratch["ones"] = buf
+    return buf
+
+
+def compute_forces(scene: Scene) -> StepStats:
+    """Fill particles.force / torque (and omega) for the current state; the tangential springs
+    and warm starts advance as in a step."""
+    run = _Run(scene)
+    done, _, failures, iterations = run.call(0, math.inf)
+    return run.stats_of(done, failures, iterations)
+
+
+def advance(scene: Scene, steps: int = 1, on_step=None, stop_overlap: float = math.inf
+            ) -> StepStats:
+    """Advance ``steps`` steps and return the counters of the last one (``StepStats``, with the
+    Newton counters summed over all of them). ``on_step(scene, stats)``, if given, is called
+    after each step (the steps then go through the kernel one at a time). The call returns
+    early, after the step, when a step's largest overlap / r_eq exceeds ``stop_overlap``."""
+    if steps <= 0:
+        return StepStats()
+    if on_step is None:
+        run = _Run(scene)
+        done, _, failures, iterations = run.call(steps, stop_overlap)
+        return run.stats_of(done, failures, iterations)
+    stats = StepStats()
+    for _ in range(steps):
+        run = _Run(scene)  # the callback may change the state, statuses included
+        done, code, failures, iterations = run.call(1, stop_overlap)
+        stats = run.stats_of(done, failures, iterations)
+        on_step(scene, stats)
+        if code == RUN_OVERLAP:
+            break
+    return stats

@@ -96,13 +96,13 @@ def _separated(k, status, touch, overlap, iters, hist):
     hist[k, H_WARM] = 0.0
 
 
-@jit
+@jit(parallel=True)
 def geom_sphere_sphere(rows, pair_i, pair_j, origin, rot, shape_id, semi_axes, blockiness,
                        r_bound, hist, tol, max_iter, touch, overlap, normal, point, status,
                        iters):
     """Closed form for two spheres: overlap r_i + r_j - d, normal along the centre line, point on
     it where |X - O_i| / r_i = |X - O_j| / r_j (the midway point of the gauges)."""
-    for m in range(rows.shape[0]):
+    for m in numba.prange(rows.shape[0]):
         k = rows[m]
         i = pair_i[k]
         j = pair_j[k]

@@ -125,15 +125,10 @@ def _run_loop(scene: Scene, counters: Counters, writers: StageWriters, periods: 
     evaluation would advance the tangential springs twice and break bit-identical resumes).
     """
     guard = writers.guard
+    stop_overlap = math.inf
     if guard is not None:
         periods = dict(periods, guard=guard.period)
-
-    def accumulate(sc, st):
-        counters.newton_failures += st.newton_failures
-        counters.newton_iterations += st.newton_iterations
-        if guard is not None:
-            guard.newton_failures = counters.newton_failures
-            guard.after_step(sc, st)
+        stop_overlap = guard.max_overlap_ratio
 
     stats = prime(scene) if scene.step == 0 else StepStats()
     if guard is not None:
@@ -142,11 +137,18 @@ def _run_loop(scene: Scene, counters: Counters, writers: StageWriters, periods: 
         step = scene.step
         nxt = min(((step // k) + 1) * k for k in periods.values())
         try:
-            stats = advance(scene, nxt - step, on_step=accumulate)
+            # The steps up to the next event in one kernel call; it returns early after a step
+            # whose overlap the guard refuses.
+            stats = advance(scene, nxt - step, stop_overlap=stop_overlap)
         except ValueError:
             if guard is not None:
                 guard.check(scene)  # a non-finite state raises GuardStop with a diagnosis
             raise
+        counters.newton_failures += stats.total_newton_failures
+        counters.newton_iterations += stats.total_newton_iterations
+        if guard is not None:
+            guard.newton_failures = counters.newton_failures
+            guard.after_step(scene, stats)
         for kind, k in periods.items():
             if scene.step % k == 0:
                 if kind == "guard":

@@ -1,0 +1,72 @@
+"""Kernels called from Python only as loaded from numba's cache (``CacheLoaded``)."""
+
+from __future__ import annotations
+
+import pickle
+import subprocess
+import sys
+import warnings
+
+
+class CacheLoaded:
+    """Call a cached kernel only as loaded from numba's cache, never as compiled in this process.
+
+    With numba 0.68 a kernel that calls other kernels (``kernels.stepper.run_steps``) gives
+    results that differ in the last bits between the process that compiled it and processes that
+    load it from the cache (fresh compile and cache load are each consistent). A run resumed in
+    another process, or compared with one, would then not be bit-identical. This wrapper compiles
+    a signature that is not in the cache in a child process, which writes it to the cache, and
+    loads it here from the cache, so that every process runs the same machine code. Where the
+    cache cannot be written (the child fails or the load still misses), it compiles here: every
+    process then compiles, which is consistent too.
+    """
+
+    def __init__(self, dispatcher):
+        self.dispatcher = dispatcher
+
+    def __call__(self, *args):
+        d = self.dispatcher
+        if d.overloads:  # compiling is disabled once a signature is loaded: a new one raises
+            try:
+                return d(*args)
+            except TypeError:
+                sig = tuple(d.typeof_pyval(a) for a in args)
+                if sig in d.overloads:
+                    raise
+        else:
+            sig = tuple(d.typeof_pyval(a) for a in args)
+        self.load(sig)
+        return d(*args)
+
+    def load(self, sig: tuple) -> None:
+        """Make ``sig`` callable, from the cache (compiled there by a child if missing)."""
+        d = self.dispatcher
+        d.disable_compile(False)
+        try:
+            if sig not in d.overloads and d._cache.load_overload(sig, d.targetctx) is None:
+                _compile_in_child(d, sig)
+            d.compile(sig)
+        finally:
+            if d.signatures:
+                d.disable_compile()
+
+
+_CHILD = """
+import importlib, pickle, sys
+path, module, name, sig = pickle.load(sys.stdin.buffer)
+sys.path[:] = path
+getattr(importlib.import_module(module), name).compile(sig)
+"""
+
+
+def _compile_in_child(dispatcher, sig: tuple) -> None:
+    """Compile ``sig`` of ``dispatcher`` in a child Python (same interpreter, path and
+    environment), which saves it to numba's cache."""
+    func = dispatcher.py_func
+    job = pickle.dumps((sys.path, func.__module__, func.__qualname__, sig))
+    done = subprocess.run([sys.executable, "-c", _CHILD], input=job, capture_output=True)
+    if done.returncode != 0:
+        tail = done.stderr.decode(errors="replace").strip().splitlines()[-1:] or ["?"]
+        warnings.warn(f"compiling {func.__qualname__} in a child process failed ({tail[0]}); "
+                      "compiling here: results may differ in the last bits from processes that "
+                      "load it from numba's cache", RuntimeWarning, stacklevel=4)

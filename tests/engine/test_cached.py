@@ -1,0 +1,92 @@
+"""engine.cached.CacheLoaded: a kernel runs as loaded from numba's cache in every process, the
+process that first needs it included (compiled by a child), and falls back to compiling in the
+process when the child fails. Each check runs in a fresh interpreter with its own cache folder."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[2]
+
+TOY = """
+import numba
+
+@numba.njit(cache=True)
+def add_one(x):
+    return x + 1
+"""
+
+PROBE = """
+import json, subprocess, sys, warnings
+import numpy as np
+import toy
+from polysq_cli.engine.cached import CacheLoaded
+if sys.argv[1] == "child-fails":
+    real = subprocess.run
+    subprocess.run = lambda *a, **k: real([sys.executable, "-c", "raise SystemExit(3)"], **k)
+kernel = CacheLoaded(toy.add_one)
+with warnings.catch_warnings(record=True) as caught:
+    warnings.simplefilter("always")
+    out = [kernel(1.5), kernel(np.arange(2.0)).tolist(), kernel(2)]
+d = toy.add_one
+print(json.dumps({"out": out, "hits": sum(d.stats.cache_hits.values()),
+                  "misses": sum(d.stats.cache_misses.values()),
+                  "warnings": [str(w.message) for w in caught]}))
+"""
+
+
+def _probe(tmp_path: Path, mode: str) -> dict:
+    (tmp_path / "toy.py").write_text(TOY)
+    (tmp_path / "probe.py").write_text(PROBE)
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "cache"),
+               PYTHONPATH=os.pathsep.join([str(tmp_path), str(REPO)]))
+    done = subprocess.run([sys.executable, str(tmp_path / "probe.py"), mode], env=env,
+                          capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    return json.loads(done.stdout.strip().splitlines()[-1])
+
+
+def test_the_first_process_runs_cache_loaded_code_for_every_signature(tmp_path):
+    first = _probe(tmp_path, "normal")
+    assert first["out"] == [2.5, [1.0, 2.0], 3.0]
+    # Two signatures (float, array), both loaded from the cache the children wrote: none was
+    # compiled in this process. The int converts to the float signature (compiling is off).
+    assert (first["hits"], first["misses"], first["warnings"]) == (2, 0, [])
+    again = _probe(tmp_path, "normal")
+    assert (again["hits"], again["misses"]) == (2, 0)
+
+
+def test_a_failing_child_warns_and_compiles_in_the_process(tmp_path):
+    res = _probe(tmp_path, "child-fails")
+    assert res["out"] == [2.5, [1.0, 2.0], 3.0]
+    assert res["misses"] == 2 and res["hits"] == 0
+    assert len(res["warnings"]) == 2
+    assert all(w.startswith("compiling add_one in a child process failed") for w in
+               res["warnings"])
+
+
+def test_a_type_error_inside_a_loaded_signature_is_not_swallowed(tmp_path):
+    # Calling with the wrong number of arguments after a signature is loaded must raise, not
+    # loop or compile.
+    (tmp_path / "toy.py").write_text(TOY)
+    code = textwrap.dedent("""
+        import toy
+        from polysq_cli.engine.cached import CacheLoaded
+        k = CacheLoaded(toy.add_one)
+        k(1.0)
+        try:
+            k(1.0, 2.0)
+        except TypeError as e:
+            print("TypeError")
+    """)
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "cache"),
+               PYTHONPATH=os.pathsep.join([str(tmp_path), str(REPO)]))
+    done = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
+                          timeout=300)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip() == "TypeError"
