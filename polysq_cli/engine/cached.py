@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import hashlib
 import pickle
 import subprocess
 import sys
 import warnings
+from pathlib import Path
 
 
 class CacheLoaded:
@@ -70,3 +72,47 @@ def _compile_in_child(dispatcher, sig: tuple) -> None:
         warnings.warn(f"compiling {func.__qualname__} in a child process failed ({tail[0]}); "
                       "compiling here: results may differ in the last bits from processes that "
                       "load it from numba's cache", RuntimeWarning, stacklevel=4)
+
+
+def refresh_kernel_cache(package: str = "polysq_cli.kernels") -> bool:
+    """Drop every cached kernel of ``package`` when any of its source files changed.
+
+    numba checks a cache entry only against the source file of the kernel itself, not against
+    the kernels it calls from other files: after an edit of ``law_hertz_mindlin.py`` the cached
+    ``stepper.run_steps`` would still run the old law. A digest of all the package's sources is
+    kept beside numba's cache index; when it differs, every kernel's cache index in the package
+    is emptied (they recompile on their next call) and the digest is stored. Call it before any
+    kernel runs. Returns True when it dropped the caches. A cache folder that cannot be written
+    is left alone (numba then compiles every process anyway).
+    """
+    import importlib
+    import pkgutil
+
+    from numba.core.dispatcher import Dispatcher
+
+    pkg = importlib.import_module(package)
+    folder = Path(pkg.__file__).parent
+    sha = hashlib.sha256()
+    for path in sorted(folder.glob("*.py")):
+        sha.update(path.name.encode() + b"\0" + path.read_bytes() + b"\0")
+    digest = sha.hexdigest()
+    kernels = []
+    for info in pkgutil.iter_modules([str(folder)]):
+        module = importlib.import_module(f"{package}.{info.name}")
+        kernels += [obj for obj in vars(module).values()
+                    if isinstance(obj, Dispatcher) and hasattr(obj._cache, "_cache_path")]
+    if not kernels:
+        return False
+    stamp = Path(kernels[0]._cache._cache_path) / "polysq-kernel-sources.sha256"
+    try:
+        if stamp.read_text() == digest:
+            return False
+    except OSError:
+        pass
+    try:
+        for kernel in kernels:
+            kernel._cache.flush()
+        stamp.write_text(digest)
+    except OSError:
+        return False
+    return True

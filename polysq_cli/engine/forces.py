@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from polysq_cli.engine.cached import CacheLoaded
+from polysq_cli.engine.cached import CacheLoaded, refresh_kernel_cache
 from polysq_cli.engine.dispatch import pair_class
 from polysq_cli.engine.scene import Scene
 from polysq_cli.kernels.broadphase import build_pairs
@@ -32,7 +32,9 @@ from polysq_cli.kernels.stepper import (F_MAX_RATIO, N_FSTATS, N_STATS, RUN_DONE
 from polysq_cli.kernels.stepper import run_steps as _run_steps_kernel
 from polysq_cli.state.particles import ACTIVE
 
-# Called only as loaded from numba's cache: the same bits in every process (engine.cached).
+# Cached kernels compiled against since-edited callees are dropped before any runs; the step
+# kernel is called only as loaded from numba's cache: the same bits in every process.
+refresh_kernel_cache()
 run_steps = CacheLoaded(_run_steps_kernel)
 
 

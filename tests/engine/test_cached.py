@@ -90,3 +90,54 @@ def test_a_type_error_inside_a_loaded_signature_is_not_swallowed(tmp_path):
                           timeout=300)
     assert done.returncode == 0, done.stderr
     assert done.stdout.strip() == "TypeError"
+
+
+CALLER = """
+import numba
+from toypkg.callee import value
+
+@numba.njit(cache=True)
+def caller():
+    return value() + 0.5
+"""
+
+CALLEE = """
+import numba
+
+@numba.njit(cache=True)
+def value():
+    return {v}
+"""
+
+REFRESH = """
+import json, sys
+from polysq_cli.engine.cached import refresh_kernel_cache
+dropped = refresh_kernel_cache("toypkg") if sys.argv[1] == "refresh" else None
+from toypkg.caller import caller
+print(json.dumps({"dropped": dropped, "value": caller()}))
+"""
+
+
+def test_an_edited_callee_in_another_file_drops_the_stale_cached_caller(tmp_path):
+    """numba checks a cached kernel only against its own file; refresh_kernel_cache checks the
+    whole package, so the caller recompiles against the edited callee."""
+    pkg = tmp_path / "toypkg"
+    pkg.mkdir()
+    (pkg / "__init__.py").write_text("")
+    (pkg / "caller.py").write_text(CALLER)
+    (pkg / "callee.py").write_text(CALLEE.format(v=1.0))
+    (tmp_path / "refresh.py").write_text(REFRESH)
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "cache"),
+               PYTHONPATH=os.pathsep.join([str(tmp_path), str(REPO)]))
+
+    def run(mode):
+        done = subprocess.run([sys.executable, str(tmp_path / "refresh.py"), mode], env=env,
+                              capture_output=True, text=True, timeout=300)
+        assert done.returncode == 0, done.stderr
+        return json.loads(done.stdout.strip().splitlines()[-1])
+
+    assert run("refresh") == {"dropped": True, "value": 1.5}   # no digest stored yet
+    assert run("refresh") == {"dropped": False, "value": 1.5}  # unchanged sources
+    (pkg / "callee.py").write_text(CALLEE.format(v=2.0))
+    assert run("refresh") == {"dropped": True, "value": 2.5}
+    assert run("refresh") == {"dropped": False, "value": 2.5}
