@@ -446,10 +446,11 @@ class Bed:
 
 def bed(names: list[str], n: int, dt_ratio: float, material: MaterialSpec, seed: int = 1,
         lid: bool = False, side: int | None = None,
-        spacing: float = 2.05) -> Bed:
+        spacing: float = 2.05, roll_spring: bool = False) -> Bed:
     """``n`` bodies (cycling through the shapes ``names``) in random orientations on a loose
     cubic lattice (``spacing`` largest bounding radii, ``side`` columns per side) in a mesh box
-    twice as high as the lattice; dt = ``dt_ratio`` x the Rayleigh step."""
+    twice as high as the lattice; dt = ``dt_ratio`` x the Rayleigh step; ``roll_spring``: the
+    elastic-plastic rolling model instead of the constant torque."""
     shapes, force = zip(*(shape(nm) for nm in names))
     shape_of = np.arange(n) % len(shapes)
     r = max(s.bounding_radius for s in shapes)
@@ -460,7 +461,7 @@ def bed(names: list[str], n: int, dt_ratio: float, material: MaterialSpec, seed:
     half = 0.5 * side * a
     height = 2.0 * layers * a
     scene = Scene.build(list(shapes), [material], n, dt=dt_ratio * rayleigh_step(),
-                        gravity=(0.0, 0.0, -G), shape_of=shape_of)
+                        gravity=(0.0, 0.0, -G), shape_of=shape_of, roll_spring=roll_spring)
     for k, f in enumerate(force):
         if f:
             scene.shapes.shape_class[k] = SQ
@@ -706,12 +707,13 @@ CREEP_SPEED = 1e-4
 
 def pile(shape_name: str, steps: int, settle_s: float = 0.15, n: int = 18, seed: int = 2,
          dt_ratio: float = 0.15, rolling_friction: float = 0.05, max_settle_s: float = 1.0,
-         expect_rest: bool = True) -> Row:
+         expect_rest: bool = True, rolling_model: str = "constant_torque") -> Row:
     """An ``n``-body pile settled in a 3 x 3 column box, then ``steps`` steps at rest.
 
     Friction 0.5, rolling friction ``rolling_friction`` (0.05 by default: without it a convex
     body rocking on another without slip has nothing to damp it, and an 18-cube pile keeps
-    a rocking mode of a few mm/s for ever; ``expect_rest=False`` runs that variant).
+    a rocking mode of a few mm/s for ever; ``expect_rest=False`` runs that variant), applied as
+    ``rolling_model`` (``constant_torque``, Table 1, or ``elastic_plastic``).
     Settling: ``settle_s`` s, then on in 2000-step chunks until the largest speed is below
     CREEP_SPEED (at most ``max_settle_s`` s more). The rest phase is then measured: centre-of-mass
     displacement (/ d_eq), largest speed (every step), kinetic energy at the start, its largest
@@ -721,9 +723,11 @@ def pile(shape_name: str, steps: int, settle_s: float = 0.15, n: int = 18, seed:
     last tenth above 1.5 max(start, 1e-12 M g d_eq) (it grew) or a speed above CREEP_SPEED.
     """
     material = dataclasses.replace(PILE_MATERIAL, rolling_friction=rolling_friction)
-    b = bed([shape_name], n, dt_ratio, material, seed=seed, side=3)
+    b = bed([shape_name], n, dt_ratio, material, seed=seed, side=3,
+            roll_spring=rolling_model == "elastic_plastic")
     scene = b.scene
-    row = Row("pile", f"{shape_name} x{n} at rest, mu_r {rolling_friction:g}", dt_ratio)
+    model = "" if rolling_model == "constant_torque" else f" {rolling_model}"
+    row = Row("pile", f"{shape_name} x{n} at rest, mu_r {rolling_friction:g}{model}", dt_ratio)
     guard = make_guard(scene, "pile")
     settle = Row("pile", "settle", dt_ratio)
     t0 = time.perf_counter()
@@ -836,6 +840,7 @@ def matrix(quick: bool, groups: set[str], pile_steps: int):
                         yield impact(nm, feat, v, elastic)
     if "pile" in groups:
         yield pile("cube", 2000 if quick else pile_steps)
+        yield pile("cube", 2000 if quick else pile_steps, rolling_model="elastic_plastic")
         if not quick:
             yield pile("cube", max(1, pile_steps // 10), rolling_friction=0.0,
                        max_settle_s=0.2, expect_rest=False)

@@ -105,6 +105,19 @@ class MaterialPair(Strict):
         return self
 
 
+class Contact(Strict):
+    """Choices of the contact law beyond the materials' parameters."""
+
+    rolling_model: Literal["constant_torque", "elastic_plastic"] = Field(
+        "constant_torque",
+        description="How rolling friction acts. constant_torque: paper Table 1, mu_r R |F_n| "
+                    "against the relative rotation (LIGGGHTS cdt); for a body at rest it flips "
+                    "sign every step, so a pile with rolling friction creeps slowly. "
+                    "elastic_plastic: a rolling spring of stiffness k_t R*^2 capped at the same "
+                    "torque (LIGGGHTS epsd2), equal to the constant torque while rolling and "
+                    "able to hold a pile at rest")
+
+
 class ShapeSpec(Strict):
     """Particle shape: a preset, symmetric semi-axes, or the six poly-superquadric semi-axes.
 
@@ -364,6 +377,8 @@ class Case(Strict):
     material_pairs: list[MaterialPair] = Field(
         [], description="Contact parameters for given pairs of materials, overriding the means "
                         "of the two")
+    contact: Contact = Field(Contact(), description="Choices of the contact law (rolling "
+                                                    "friction model)")
     species: list[Species] = Field(min_length=1, description="The kinds of particle in the bed")
     geometry: Geometry = Field(Geometry(), description="Container, hopper and gate")
     time_step: TimeStep = Field(TimeStep(rayleigh_fraction=0.15),

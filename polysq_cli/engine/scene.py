@@ -14,7 +14,7 @@ import numpy as np
 from polysq_cli.kernels.constants import N_HIST
 from polysq_cli.kernels.law_params import (N_PARAMS, P_ALLOW_TENSION, P_C_N, P_C_T,
                                            P_CONTACT_MASS, P_ESTAR, P_MU_R, P_MU_S, P_NU,
-                                           damping_from_restitution, effective_modulus)
+                                           P_ROLL_SPRING, damping_from_restitution, effective_modulus)
 from polysq_cli.shapes import Shape
 from polysq_cli.state.particles import Particles
 from polysq_cli.state.shapes import Shapes
@@ -41,14 +41,15 @@ class MaterialSpec:
 
 
 def pair_row(a: MaterialSpec, b: MaterialSpec, allow_tension: bool = False,
-             **override) -> np.ndarray:
+             roll_spring: bool = False, **override) -> np.ndarray:
     """Parameters of the contact between materials a and b (kernels.law_params columns).
 
     E* is exact for dissimilar materials; friction, rolling friction and tangential damping are
     the means of the two unless overridden (material_pairs in the case file); nu (for
     delta_t,max) is the mean; C_n is the mean of the two materials' C_n, each exact for its
     restitution under the law as it runs (clipped at zero normal force unless tension is
-    allowed, PHYSICS.md §7). For one material all of this is exact.
+    allowed, PHYSICS.md §7). For one material all of this is exact. ``roll_spring`` selects the
+    elastic-plastic rolling spring instead of Table 1's constant torque (``law_params``).
     """
     row = np.zeros(N_PARAMS)
     row[P_ESTAR] = effective_modulus(a.youngs_modulus, a.poisson_ratio, b.youngs_modulus,
@@ -66,6 +67,7 @@ def pair_row(a: MaterialSpec, b: MaterialSpec, allow_tension: bool = False,
     else:
         row[P_C_N] = 0.5 * (a.damping(clipped) + b.damping(clipped))
     row[P_ALLOW_TENSION] = 1.0 if allow_tension else 0.0
+    row[P_ROLL_SPRING] = 1.0 if roll_spring else 0.0
     # Given a restitution, the contact point's own effective mass makes it exact for any shape;
     # raw C_n (the paper's runs) keeps Table 1's m*.
     given_e = "restitution" in override or (
@@ -144,9 +146,11 @@ class Scene:
     @classmethod
     def build(cls, shapes: list[Shape], materials: list[MaterialSpec], n: int, dt: float,
               gravity=(0.0, 0.0, -9.81), skin: float | None = None, planes: Planes | None = None,
-              allow_tension: bool = False, shape_of=None, material_of=None) -> "Scene":
+              allow_tension: bool = False, shape_of=None, material_of=None,
+              roll_spring: bool = False) -> "Scene":
         """A scene of ``n`` particles; particle k has shape ``shape_of[k]`` and material
-        ``material_of[k]`` (default 0), mass and inertia from the shape and the density."""
+        ``material_of[k]`` (default 0), mass and inertia from the shape and the density;
+        ``allow_tension`` and ``roll_spring`` as in ``pair_row``."""
         table = Shapes.from_shapes(shapes)
         p = Particles.empty(n)
         p.shape_id[:] = 0 if shape_of is None else np.asarray(shape_of, np.int64)
@@ -159,7 +163,7 @@ class Scene:
         params = np.zeros((m, m, N_PARAMS))
         for a in range(m):
             for b in range(m):
-                params[a, b] = pair_row(materials[a], materials[b], allow_tension)
+                params[a, b] = pair_row(materials[a], materials[b], allow_tension, roll_spring)
         if skin is None:
             skin = 0.1 * float(table.r_bound.min()) if len(shapes) else 0.0
         return cls(shapes=table, particles=p, pair_params=params,
@@ -193,19 +197,21 @@ def material_spec(m) -> MaterialSpec:
 
 def pair_table(case) -> tuple[list[str], np.ndarray]:
     """Material names and the (M, M, N_PARAMS) contact table of a case, with the
-    ``material_pairs`` overrides applied symmetrically."""
+    ``material_pairs`` overrides applied symmetrically and the case's rolling model in every
+    row."""
     names = list(case.materials)
     specs = [material_spec(case.materials[n]) for n in names]
+    spring = case.contact.rolling_model == "elastic_plastic"
     m = len(names)
     table = np.zeros((m, m, N_PARAMS))
     for a in range(m):
         for b in range(m):
-            table[a, b] = pair_row(specs[a], specs[b])
+            table[a, b] = pair_row(specs[a], specs[b], roll_spring=spring)
     for pair in case.material_pairs:
         a, b = (names.index(x) for x in pair.materials)
         override = {k: v for k, v in pair.model_dump().items()
                     if k != "materials" and v is not None}
-        table[a, b] = table[b, a] = pair_row(specs[a], specs[b], **override)
+        table[a, b] = table[b, a] = pair_row(specs[a], specs[b], roll_spring=spring, **override)
     return names, table
 
 

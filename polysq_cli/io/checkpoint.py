@@ -49,7 +49,7 @@ from polysq_cli.io.durable import fsync_dir, fsync_file, temporary_name
 from polysq_cli.engine.scene import ContactState, Planes, Scene
 
 FORMAT = "polysq-checkpoint"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2  # 2: contact histories have N_HIST = 12 columns (rolling spring)
 #: File name of a stage's checkpoint (DESIGN.md §5 run layout).
 CHECKPOINT_NAME = "checkpoint.h5"
 PREV_SUFFIX = ".prev"

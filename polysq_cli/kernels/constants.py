@@ -28,7 +28,10 @@ H_X0_Z = 5
 H_MU = 6  # last Newton multiplier mu
 H_OCT = 7  # last accepted octant pair 8 ki + kj (-1: none)
 H_WARM = 8  # 1.0 when columns H_X0_* .. H_OCT hold a solution of the previous step
-N_HIST = 9
+H_ROLL_X = 9  # elastic-plastic rolling spring: torque on body i scaled to R* (world, N m)
+H_ROLL_Y = 10
+H_ROLL_Z = 11
+N_HIST = 12
 
 # Status of one contact evaluation (geom_sq.midway_solve uses the same codes).
 ST_CONVERGED = 0

@@ -14,15 +14,21 @@ at the contact point, so v_n = v_rel . n > 0 means separating and delta_dot = -v
 returned is the force ON BODY j; body i gets its negative. The tangential spring (history columns
 H_SHEAR_X..Z, world frame, m) is the accumulated tangential displacement of j relative to i.
 Material parameters come from a pair table whose columns are named in ``law_params``.
+
+Rolling friction is Table 1's constant directional torque (in ``hertz_mindlin``) unless the pair
+sets ``P_ROLL_SPRING``: then ``rolling_spring`` replaces it by an elastic-plastic spring whose
+torque (history columns H_ROLL_X..Z) is capped at the same value, so that a body at rest under
+a rolling moment stays at rest instead of the torque flipping sign every step.
 """
 
 import math
 
 from polysq_cli.kernels._jit import jit
 from polysq_cli.kernels.finite import finite
-from polysq_cli.kernels.constants import H_SHEAR_X, H_SHEAR_Y, H_SHEAR_Z
+from polysq_cli.kernels.constants import (H_ROLL_X, H_ROLL_Y, H_ROLL_Z, H_SHEAR_X, H_SHEAR_Y,
+                                          H_SHEAR_Z)
 from polysq_cli.kernels.law_params import (P_ALLOW_TENSION, P_C_N, P_C_T, P_CONTACT_MASS,
-                                           P_ESTAR, P_MU_R, P_MU_S, P_NU)
+                                           P_ESTAR, P_MU_R, P_MU_S, P_NU, P_ROLL_SPRING)
 from polysq_cli.kernels.quat import equal_moments, quat_to_rot, rot_apply_t
 
 # A spring whose projection onto the new tangent plane keeps less than 1e-10 of its length was
@@ -197,6 +203,43 @@ def hertz_mindlin(delta, n, v_rel, w_rel, m_eff, m_damp, r_eff, r_i, r_j, e_star
 
 
 @jit
+def rolling_spring(spring, w_rel, fn_abs, delta, r_eff, e_star, nu, mu_r, dt):
+    """Elastic-plastic rolling spring (Ai et al. 2011 model C without its dashpot; LIGGGHTS
+    ``rolling_friction epsd2``), the alternative to Table 1's constant torque.
+
+    Parameters
+    ----------
+    spring : 3-tuple, the spring torque of the previous step (N m, world), at radius R*.
+    w_rel : 3-tuple, omega_i - omega_j (rad/s, world). fn_abs : |F_n| of this step (N).
+    delta : overlap (m). r_eff : R* (m). e_star, nu : E* (Pa) and Poisson ratio of the pair.
+    mu_r : rolling friction. dt : time step (s).
+
+    Returns
+    -------
+    The new spring torque M (N m, 3-tuple): M <- M - k_r w_rel dt, then scaled back onto
+    |M| <= mu_r R* |F_n| (full mobilisation), with k_r = k_t R*^2 and k_t = 4 E* sqrt(R* delta)
+    (1 - nu) / (2 - nu) Mindlin's initial tangential stiffness (``hertz_mindlin``). The torque
+    on body i is M r_i / R* and on j -M r_j / R*: fully mobilised, that is the constant torque
+    mu_r r |F_n| against w_rel of Table 1. Like Table 1's torque it acts on the whole relative
+    rotation, twist included. mu_r = 0 or no overlap gives a zero spring.
+    """
+    if not (mu_r > 0.0 and delta > 0.0):
+        return 0.0, 0.0, 0.0
+    k_r = 4.0 * e_star * math.sqrt(r_eff * delta) * (1.0 - nu) / (2.0 - nu) * r_eff * r_eff
+    mx = spring[0] - k_r * w_rel[0] * dt
+    my = spring[1] - k_r * w_rel[1] * dt
+    mz = spring[2] - k_r * w_rel[2] * dt
+    m_max = mu_r * r_eff * fn_abs
+    m2 = mx * mx + my * my + mz * mz
+    if m2 > m_max * m_max:
+        scale = m_max / math.sqrt(m2) if m2 > 0.0 else 0.0
+        mx *= scale
+        my *= scale
+        mz *= scale
+    return mx, my, mz
+
+
+@jit
 def _cross(ax, ay, az, bx, by, bz):
     return ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx
 
@@ -242,7 +285,8 @@ def _params(pair_params, a, b):
     """The named columns of pair_params[a, b] (law_params), tension as a bool."""
     return (pair_params[a, b, P_ESTAR], pair_params[a, b, P_MU_S], pair_params[a, b, P_MU_R],
             pair_params[a, b, P_C_N], pair_params[a, b, P_C_T], pair_params[a, b, P_NU],
-            pair_params[a, b, P_ALLOW_TENSION] > 0.5, pair_params[a, b, P_CONTACT_MASS] > 0.5)
+            pair_params[a, b, P_ALLOW_TENSION] > 0.5, pair_params[a, b, P_CONTACT_MASS] > 0.5,
+            pair_params[a, b, P_ROLL_SPRING] > 0.5)
 
 
 @jit
@@ -253,11 +297,27 @@ def _store_spring(k, hist, s):
 
 
 @jit
+def _rolling_row(k, hist, f, n, w_rel, delta, r_eff, e_star, nu, mu_r, dt):
+    """The rolling spring of row k (``rolling_spring``) from the normal part of force f,
+    stored in hist and returned."""
+    fn_abs = abs(f[0] * n[0] + f[1] * n[1] + f[2] * n[2])
+    m = rolling_spring((hist[k, H_ROLL_X], hist[k, H_ROLL_Y], hist[k, H_ROLL_Z]), w_rel, fn_abs,
+                       delta, r_eff, e_star, nu, mu_r, dt)
+    hist[k, H_ROLL_X] = m[0]
+    hist[k, H_ROLL_Y] = m[1]
+    hist[k, H_ROLL_Z] = m[2]
+    return m
+
+
+@jit
 def _clear_row(k, hist, out0, out1, out2):
-    """A row without contact: no spring, no force, no torques."""
+    """A row without contact: no springs, no force, no torques."""
     hist[k, H_SHEAR_X] = 0.0
     hist[k, H_SHEAR_Y] = 0.0
     hist[k, H_SHEAR_Z] = 0.0
+    hist[k, H_ROLL_X] = 0.0
+    hist[k, H_ROLL_Y] = 0.0
+    hist[k, H_ROLL_Z] = 0.0
     for d in range(3):
         out0[k, d] = 0.0
         out1[k, d] = 0.0
@@ -280,8 +340,9 @@ def law_hertz_mindlin(rows, pair_i, pair_j, touch, overlap, normal, point, pos, 
         quat : (N, 4) principal -> world; mass : (N,) (kg); inertia : (N, 3) principal moments
         (kg m^2); r_eq : (N,) volume-equivalent radii (m); material_id : (N,) int64.
     pair_params : (M, M, N_PARAMS) float64, row [material_id[i], material_id[j]] (law_params).
-    hist : (C, H) float64, H >= 3; columns H_SHEAR_X..Z (tangential spring, world, m) are read
-        and written (reset to zero where not touching); the other columns are not touched.
+    hist : (C, N_HIST) float64; columns H_SHEAR_X..Z (tangential spring, world, m) and, where
+        the pair sets P_ROLL_SPRING, H_ROLL_X..Z (rolling spring, N m) are read and written;
+        both are reset to zero where not touching. The other columns are not touched.
     dt : float, time step (s).
     force : (C, 3) float64, written: force on j (N); i gets the negative.
     torque_i, torque_j : (C, 3) float64, written: torques on i and j about their mass centres
@@ -316,8 +377,8 @@ def law_hertz_mindlin(rows, pair_i, pair_j, touch, overlap, normal, point, pos, 
         rj = r_eq[j]
         mi = mass[i]
         mj = mass[j]
-        e_star, mu_s, mu_r, c_n, c_t, nu, tension, cmass = _params(pair_params, material_id[i],
-                                                                   material_id[j])
+        e_star, mu_s, mu_r, c_n, c_t, nu, tension, cmass, roll = _params(
+            pair_params, material_id[i], material_id[j])
         m_red = mi * mj / (mi + mj)
         nx = normal[k, 0]
         ny = normal[k, 1]
@@ -326,12 +387,17 @@ def law_hertz_mindlin(rows, pair_i, pair_j, touch, overlap, normal, point, pos, 
         if cmass:
             m_damp = 1.0 / (_body_point_mass(pos, quat, inertia, mass, i, px, py, pz, nx, ny, nz)
                             + _body_point_mass(pos, quat, inertia, mass, j, px, py, pz, nx, ny, nz))
+        w_rel = (omega[i, 0] - omega[j, 0], omega[i, 1] - omega[j, 1], omega[i, 2] - omega[j, 2])
+        r_red = ri * rj / (ri + rj)
         f, mri, mrj, s, sliding = hertz_mindlin(
-            overlap[k], (nx, ny, nz),
-            (vjx - vix, vjy - viy, vjz - viz),
-            (omega[i, 0] - omega[j, 0], omega[i, 1] - omega[j, 1], omega[i, 2] - omega[j, 2]),
-            m_red, m_damp, ri * rj / (ri + rj), ri, rj, e_star, mu_s, mu_r, c_n, c_t, nu,
+            overlap[k], (nx, ny, nz), (vjx - vix, vjy - viy, vjz - viz), w_rel,
+            m_red, m_damp, r_red, ri, rj, e_star, mu_s, 0.0 if roll else mu_r, c_n, c_t, nu,
             (hist[k, H_SHEAR_X], hist[k, H_SHEAR_Y], hist[k, H_SHEAR_Z]), dt, tension)
+        if roll:
+            mr = _rolling_row(k, hist, f, (nx, ny, nz), w_rel, overlap[k], r_red, e_star,
+                              nu, mu_r, dt)
+            mri = (mr[0] * ri / r_red, mr[1] * ri / r_red, mr[2] * ri / r_red)
+            mrj = (-mr[0] * rj / r_red, -mr[1] * rj / r_red, -mr[2] * rj / r_red)
         if sliding:
             n_sliding += 1
         _store_spring(k, hist, s)
@@ -368,8 +434,8 @@ def law_hertz_mindlin_wall(rows, wall_p, wall_w, touch, overlap, normal, point, 
     pos, vel, omega, mass, r_eq, material_id : particle arrays as in ``law_hertz_mindlin``.
     wall_vel : (W, 3) wall velocities (m/s); wall_material : (W,) int64.
     pair_params : (M, M, N_PARAMS), row [wall_material[w], material_id[p]].
-    hist : (Cw, H) float64, H >= 3, wall-contact history; H_SHEAR_X..Z read and written (reset
-        where not touching), other columns untouched.
+    hist : (Cw, N_HIST) float64, wall-contact history; H_SHEAR_X..Z and (P_ROLL_SPRING)
+        H_ROLL_X..Z read and written as in ``law_hertz_mindlin``, other columns untouched.
     dt : float, time step (s).
     force : (Cw, 3) written: force on the particle (N); the wall gets the negative.
     torque : (Cw, 3) written: torque on the particle about its mass centre (N m),
@@ -391,8 +457,8 @@ def law_hertz_mindlin_wall(rows, wall_p, wall_w, touch, overlap, normal, point, 
         py = point[k, 1]
         pz = point[k, 2]
         vjx, vjy, vjz = _point_velocity(vel, omega, pos, p, px, py, pz)
-        e_star, mu_s, mu_r, c_n, c_t, nu, tension, cmass = _params(pair_params, wall_material[w],
-                                                                   material_id[p])
+        e_star, mu_s, mu_r, c_n, c_t, nu, tension, cmass, roll = _params(
+            pair_params, wall_material[w], material_id[p])
         nx = normal[k, 0]
         ny = normal[k, 1]
         nz = normal[k, 2]
@@ -400,13 +466,17 @@ def law_hertz_mindlin_wall(rows, wall_p, wall_w, touch, overlap, normal, point, 
         if cmass:
             m_damp = 1.0 / _body_point_mass(pos, quat, inertia, mass, p, px, py, pz, nx, ny, nz)
         # r_i = 0: the wall's rolling torque is discarded, and 0 avoids inf * 0.
+        w_rel = (-omega[p, 0], -omega[p, 1], -omega[p, 2])
         f, mri, mrj, s, sliding = hertz_mindlin(
             overlap[k], (nx, ny, nz),
             (vjx - wall_vel[w, 0], vjy - wall_vel[w, 1], vjz - wall_vel[w, 2]),
-            (-omega[p, 0], -omega[p, 1], -omega[p, 2]), mass[p], m_damp, r_eq[p], 0.0, r_eq[p],
-            e_star,
-            mu_s, mu_r, c_n, c_t, nu,
+            w_rel, mass[p], m_damp, r_eq[p], 0.0, r_eq[p], e_star,
+            mu_s, 0.0 if roll else mu_r, c_n, c_t, nu,
             (hist[k, H_SHEAR_X], hist[k, H_SHEAR_Y], hist[k, H_SHEAR_Z]), dt, tension)
+        if roll:
+            mr = _rolling_row(k, hist, f, (nx, ny, nz), w_rel, overlap[k], r_eq[p],
+                              e_star, nu, mu_r, dt)
+            mrj = (-mr[0], -mr[1], -mr[2])
         if sliding:
             n_sliding += 1
         _store_spring(k, hist, s)

@@ -19,6 +19,10 @@ symmetric in its first two indices. Columns:
 ``P_ALLOW_TENSION``       0.0 (default): the total normal force is clipped at zero, so damping
                           never pulls the bodies together (no cohesion); 1.0: the raw force is
                           kept, the 1-D model then reproduces e(C_n) exactly
+``P_ROLL_SPRING``         0.0 (default): rolling friction is the constant directional torque of
+                          Table 1 (LIGGGHTS ``cdt``); 1.0: an elastic-plastic rolling spring
+                          capped at the same torque (LIGGGHTS ``epsd2``), which can hold a static
+                          rolling moment (``law_hertz_mindlin.rolling_spring``)
 ========================  ==================================================================
 
 A zero-filled row is therefore the clipped, frictionless, undamped default for every flag.
@@ -39,7 +43,8 @@ P_C_T = 4
 P_NU = 5
 P_ALLOW_TENSION = 6
 P_CONTACT_MASS = 7
-N_PARAMS = 8
+P_ROLL_SPRING = 8
+N_PARAMS = 9
 
 # Above this C_n the unclipped 1-D contact is overdamped (gamma^2 = 6 C_n^2 >= 5) and never
 # rebounds: e = 0.
@@ -147,7 +152,8 @@ def damping_from_restitution(e, clipped=False):
     return 0.5 * (lo + hi)
 
 
-def pair_param_row(e_star, mu_s, mu_r, c_n, c_t, nu, allow_tension=False, contact_mass=False):
+def pair_param_row(e_star, mu_s, mu_r, c_n, c_t, nu, allow_tension=False, contact_mass=False,
+                   roll_spring=False):
     """One validated (N_PARAMS,) float64 row of ``pair_params``; see the module docstring."""
     row = np.zeros(N_PARAMS)
     checks = ((e_star, "e_star", e_star > 0.0), (mu_s, "mu_s", mu_s >= 0.0),
@@ -164,4 +170,5 @@ def pair_param_row(e_star, mu_s, mu_r, c_n, c_t, nu, allow_tension=False, contac
     row[P_NU] = nu
     row[P_ALLOW_TENSION] = 1.0 if allow_tension else 0.0
     row[P_CONTACT_MASS] = 1.0 if contact_mass else 0.0
+    row[P_ROLL_SPRING] = 1.0 if roll_spring else 0.0
     return row

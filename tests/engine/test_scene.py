@@ -6,7 +6,7 @@ import pytest
 from polysq_cli.config import derive, load_case, parse_case
 from polysq_cli.engine.scene import scene_from_case
 from polysq_cli.kernels.law_params import (P_C_N, P_CONTACT_MASS, P_ESTAR, P_MU_S,
-                                           damping_from_restitution)
+                                           P_ROLL_SPRING, damping_from_restitution)
 from polysq_cli.state.particles import WAITING
 
 TWO_MATERIALS = """
@@ -37,6 +37,14 @@ def test_scene_from_the_quickstart():
     row = scene.pair_params[0, 0]
     assert row[P_C_N] == pytest.approx(damping_from_restitution(0.5, clipped=True))
     assert row[P_CONTACT_MASS] == 1.0
+    assert row[P_ROLL_SPRING] == 0.0  # Table 1's constant torque by default
+
+
+def test_the_rolling_model_reaches_every_row_overrides_included():
+    case, _ = parse_case(TWO_MATERIALS + "contact: {rolling_model: elastic_plastic}\n")
+    assert np.all(scene_from_case(case).pair_params[..., P_ROLL_SPRING] == 1.0)
+    case, _ = parse_case(TWO_MATERIALS)
+    assert np.all(scene_from_case(case).pair_params[..., P_ROLL_SPRING] == 0.0)
 
 
 def test_two_materials_pairs_and_overrides():

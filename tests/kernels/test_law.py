@@ -11,13 +11,15 @@ import math
 import numpy as np
 import pytest
 
-from polysq_cli.kernels.constants import H_SHEAR_X, H_SHEAR_Z, N_HIST
+from polysq_cli.kernels.constants import (H_ROLL_X, H_ROLL_Z, H_SHEAR_X, H_SHEAR_Z, H_WARM,
+                                          N_HIST)
 from polysq_cli.kernels.law_hertz_mindlin import (hertz_mindlin, law_hertz_mindlin,
                                                   law_hertz_mindlin_wall, reduce_forces,
-                                                  reduce_wall_forces)
+                                                  reduce_wall_forces, rolling_spring)
 from polysq_cli.kernels.law_params import (N_PARAMS, P_ALLOW_TENSION, P_C_N, P_C_T,
                                            P_CONTACT_MASS, P_ESTAR,
-                                           P_MU_R, P_MU_S, P_NU, damping_from_restitution,
+                                           P_MU_R, P_MU_S, P_NU, P_ROLL_SPRING,
+                                           damping_from_restitution,
                                            effective_modulus, pair_param_row,
                                            restitution_from_damping)
 
@@ -282,6 +284,36 @@ def test_swapping_bodies_negates_the_force_and_swaps_the_rolling_torques():
     assert 20 < n_sliding < 180 and 5 < n_clipped < 100  # the sample covers every branch
 
 
+def rolling_spring_ref(m_old, w, fn_abs, delta, r, e_star, nu, mu_r, dt):
+    """Elastic-plastic rolling spring from its definition: M - k_r w dt with k_r = k_t R*^2,
+    k_t Mindlin's initial tangential stiffness, scaled back onto |M| <= mu_r R* |F_n|."""
+    k_t = 4.0 * e_star * math.sqrt(r * delta) * (1.0 - nu) / (2.0 - nu)
+    m = np.asarray(m_old, float) - k_t * r * r * np.asarray(w, float) * dt
+    cap = mu_r * r * fn_abs
+    size = np.linalg.norm(m)
+    return m * (cap / size) if size > cap else m
+
+
+def test_rolling_spring_elastic_capped_and_off():
+    rng = np.random.default_rng(3)
+    args = dict(delta=1e-5, r=2e-3, e_star=E_STAR, nu=NU, mu_r=0.1, dt=1e-6)
+    fn = 0.7
+    cap = args["mu_r"] * args["r"] * fn
+    seen = set()
+    for _ in range(200):
+        m_old = rng.normal(size=3) * cap * rng.uniform(0.0, 1.2)
+        w = rng.normal(size=3) * 10.0 ** rng.uniform(0.0, 4.0)
+        got = np.array(rolling_spring(f3(m_old), f3(w), fn, args["delta"], args["r"],
+                                      args["e_star"], args["nu"], args["mu_r"], args["dt"]))
+        ref = rolling_spring_ref(m_old, w, fn, **args)
+        assert np.allclose(got, ref, rtol=1e-13, atol=1e-15 * cap)
+        seen.add(bool(np.linalg.norm(got) >= cap * (1 - 1e-12)))
+    assert seen == {True, False}  # both branches: elastic and fully mobilised
+    for off in (dict(args, mu_r=0.0), dict(args, delta=0.0), dict(args, delta=-1e-6)):
+        assert rolling_spring((1e-6, 2e-6, 3e-6), (1.0, 0.0, 0.0), fn, off["delta"], off["r"],
+                              off["e_star"], off["nu"], off["mu_r"], off["dt"]) == (0.0, 0.0, 0.0)
+
+
 def two_body_scene(rng, n_bodies=6, n_rows=12):
     pos = rng.normal(size=(n_bodies, 3)) * 1e-2
     vel = rng.normal(size=(n_bodies, 3)) * 0.2
@@ -290,7 +322,7 @@ def two_body_scene(rng, n_bodies=6, n_rows=12):
     r_eq = rng.uniform(1e-3, 4e-3, n_bodies)
     material_id = rng.integers(0, 2, n_bodies).astype(np.int64)
     params = np.zeros((2, 2, N_PARAMS))
-    params[0, 0] = pair_param_row(E_STAR, 0.5, 0.1, 0.05, 0.2, 0.3)
+    params[0, 0] = pair_param_row(E_STAR, 0.5, 0.1, 0.05, 0.2, 0.3, roll_spring=True)
     params[1, 1] = pair_param_row(2 * E_STAR, 0.3, 0.0, 0.2, 0.0, 0.25)
     params[0, 1] = params[1, 0] = pair_param_row(1.3 * E_STAR, 0.4, 0.05, 0.1, 0.1, 0.28, True)
     pi_ = rng.integers(0, n_bodies, n_rows)
@@ -304,6 +336,7 @@ def two_body_scene(rng, n_bodies=6, n_rows=12):
     point = pos[pi_] + rng.normal(size=(n_rows, 3)) * 2e-3
     hist = rng.normal(size=(n_rows, N_HIST)) * 1e-7
     hist[:, H_SHEAR_X:H_SHEAR_Z + 1] *= 10.0 ** rng.uniform(0.5, 2.0, (n_rows, 1))
+    hist[:, H_ROLL_X:H_ROLL_Z + 1] *= 10.0 ** rng.uniform(-2.0, 1.0, (n_rows, 1))  # N m
     return dict(pair_i=pi_.astype(np.int64), pair_j=pj.astype(np.int64), touch=touch,
                 overlap=overlap, normal=normal, point=point, pos=pos, vel=vel, omega=omega,
                 mass=mass, r_eq=r_eq, material_id=material_id, pair_params=params, hist=hist)
@@ -336,6 +369,7 @@ def test_array_kernel_torques_history_and_swap():
     sc_sw = dict(sc, pair_i=sc["pair_j"].copy(), pair_j=sc["pair_i"].copy(),
                  normal=-sc["normal"], hist=hist0.copy())
     sc_sw["hist"][:, H_SHEAR_X:H_SHEAR_Z + 1] *= -1.0
+    sc_sw["hist"][:, H_ROLL_X:H_ROLL_Z + 1] *= -1.0  # the spring is the torque on body i
     count, force, ti, tj = run_pp(sc, rows)
     count_sw, force_sw, ti_sw, tj_sw = run_pp(sc_sw, rows)
     assert count == count_sw and 0 < count < sc["touch"].sum()
@@ -343,10 +377,12 @@ def test_array_kernel_torques_history_and_swap():
     assert np.allclose(ti_sw, tj, rtol=0, atol=1e-12 * np.abs(tj).max())
     assert np.allclose(tj_sw, ti, rtol=0, atol=1e-12 * np.abs(ti).max())
     i, j = sc["pair_i"], sc["pair_j"]
+    n_spring = 0
     for k in rows:
         if not sc["touch"][k]:
             assert np.all(force[k] == 0) and np.all(ti[k] == 0) and np.all(tj[k] == 0)
             assert np.all(sc["hist"][k, :3] == 0)
+            assert np.all(sc["hist"][k, H_ROLL_X:H_ROLL_Z + 1] == 0)
             continue
         # Recompute the row with the scalar law and NumPy kinematics.
         p = sc["point"][k]
@@ -355,12 +391,24 @@ def test_array_kernel_torques_history_and_swap():
         mi, mj = sc["mass"][i[k]], sc["mass"][j[k]]
         ri, rj = sc["r_eq"][i[k]], sc["r_eq"][j[k]]
         prm = sc["pair_params"][sc["material_id"][i[k]], sc["material_id"][j[k]]]
+        spring = prm[P_ROLL_SPRING] > 0.5
+        w = sc["omega"][i[k]] - sc["omega"][j[k]]
+        r_red = ri * rj / (ri + rj)
         f, mri, mrj, s, _ = law(sc["overlap"][k], n=sc["normal"][k], v=vj - vi,
-                                w=sc["omega"][i[k]] - sc["omega"][j[k]], m=mi * mj / (mi + mj),
-                                r=ri * rj / (ri + rj), ri=ri, rj=rj, e_star=prm[P_ESTAR],
-                                mu_s=prm[P_MU_S], mu_r=prm[P_MU_R], c_n=prm[P_C_N],
-                                c_t=prm[P_C_T], nu=prm[P_NU], spring=hist0[k, :3], dt=1e-6,
-                                tension=prm[P_ALLOW_TENSION] > 0.5)
+                                w=w, m=mi * mj / (mi + mj),
+                                r=r_red, ri=ri, rj=rj, e_star=prm[P_ESTAR],
+                                mu_s=prm[P_MU_S], mu_r=0.0 if spring else prm[P_MU_R],
+                                c_n=prm[P_C_N], c_t=prm[P_C_T], nu=prm[P_NU],
+                                spring=hist0[k, :3], dt=1e-6, tension=prm[P_ALLOW_TENSION] > 0.5)
+        roll_hist = hist0[k, H_ROLL_X:H_ROLL_Z + 1]
+        if spring:
+            roll_hist = rolling_spring_ref(roll_hist, w, abs(f @ sc["normal"][k]),
+                                           sc["overlap"][k], r_red, prm[P_ESTAR], prm[P_NU],
+                                           prm[P_MU_R], 1e-6)
+            mri, mrj = roll_hist * ri / r_red, -roll_hist * rj / r_red
+            n_spring += 1
+        assert np.allclose(sc["hist"][k, H_ROLL_X:H_ROLL_Z + 1], roll_hist, rtol=1e-12,
+                           atol=1e-14 * (np.abs(roll_hist).max() + 1e-300))
         scale = np.linalg.norm(f)
         assert np.allclose(force[k], f, rtol=0, atol=1e-12 * scale)
         arm_scale = scale * 1e-2
@@ -369,7 +417,9 @@ def test_array_kernel_torques_history_and_swap():
         assert np.allclose(tj[k], np.cross(p - sc["pos"][j[k]], f) + mrj, rtol=0,
                            atol=1e-11 * arm_scale)
         assert np.allclose(sc["hist"][k, :3], s, rtol=0, atol=1e-20)
-    assert np.array_equal(sc["hist"][:, 3:], hist0[:, 3:])  # other history columns untouched
+    # Newton columns untouched; the rows above cover both rolling models.
+    assert np.array_equal(sc["hist"][:, 3:H_WARM + 1], hist0[:, 3:H_WARM + 1])
+    assert 0 < n_spring < sc["touch"].sum()
 
 
 # (e) units --------------------------------------------------------------------------------------
@@ -524,12 +574,13 @@ def test_reduce_matches_add_at_exactly_and_is_repeatable():
 
 
 def test_pair_param_row_layout_and_validation():
-    row = pair_param_row(1e8, 0.3, 0.01, 0.05, 0.1, 0.25, allow_tension=True, contact_mass=True)
+    row = pair_param_row(1e8, 0.3, 0.01, 0.05, 0.1, 0.25, allow_tension=True, contact_mass=True,
+                         roll_spring=True)
     assert row.shape == (N_PARAMS,)
     assert (row[P_ESTAR], row[P_MU_S], row[P_MU_R], row[P_C_N], row[P_C_T], row[P_NU],
-            row[P_ALLOW_TENSION], row[P_CONTACT_MASS]) == (1e8, 0.3, 0.01, 0.05, 0.1, 0.25, 1.0,
-                                                           1.0)
+            row[P_ALLOW_TENSION], row[P_CONTACT_MASS], row[P_ROLL_SPRING]) == (
+        1e8, 0.3, 0.01, 0.05, 0.1, 0.25, 1.0, 1.0, 1.0)
     assert len({P_ESTAR, P_MU_S, P_MU_R, P_C_N, P_C_T, P_NU, P_ALLOW_TENSION,
-                P_CONTACT_MASS}) == N_PARAMS
+                P_CONTACT_MASS, P_ROLL_SPRING}) == N_PARAMS
     with pytest.raises(ValueError):
         pair_param_row(1e8, -0.1, 0.0, 0.0, 0.0, 0.3)
