@@ -23,6 +23,8 @@ a rolling moment stays at rest instead of the torque flipping sign every step.
 
 import math
 
+import numba
+
 from polysq_cli.kernels._jit import jit
 from polysq_cli.kernels.finite import finite
 from polysq_cli.kernels.constants import (H_ROLL_X, H_ROLL_Y, H_ROLL_Z, H_SHEAR_X, H_SHEAR_Y,
@@ -324,7 +326,7 @@ def _clear_row(k, hist, out0, out1, out2):
         out2[k, d] = 0.0
 
 
-@jit
+@jit(parallel=True)
 def law_hertz_mindlin(rows, pair_i, pair_j, touch, overlap, normal, point, pos, vel, omega, quat,
                       mass, inertia, r_eq, material_id, pair_params, hist, dt, force, torque_i,
                       torque_j):
@@ -361,7 +363,7 @@ def law_hertz_mindlin(rows, pair_i, pair_j, touch, overlap, normal, point, pos, 
     shape and lever arm (for spheres, r x n = 0 and m_c = m*).
     """
     n_sliding = 0
-    for m in range(rows.shape[0]):
+    for m in numba.prange(rows.shape[0]):
         k = rows[m]
         if not (touch[k] and overlap[k] > 0.0):
             _clear_row(k, hist, force, torque_i, torque_j)
@@ -415,7 +417,7 @@ def law_hertz_mindlin(rows, pair_i, pair_j, touch, overlap, normal, point, pos, 
     return n_sliding
 
 
-@jit
+@jit(parallel=True)
 def law_hertz_mindlin_wall(rows, wall_p, wall_w, touch, overlap, normal, point, pos, vel, omega,
                            quat, mass, inertia, r_eq, material_id, wall_vel, wall_material,
                            pair_params, hist, dt, force, torque):
@@ -446,7 +448,7 @@ def law_hertz_mindlin_wall(rows, wall_p, wall_w, touch, overlap, normal, point, 
     int, number of sliding contacts among ``rows``.
     """
     n_sliding = 0
-    for m in range(rows.shape[0]):
+    for m in numba.prange(rows.shape[0]):
         k = rows[m]
         if not (touch[k] and overlap[k] > 0.0):
             _clear_row(k, hist, force, torque, torque)
