@@ -3,11 +3,12 @@
     .venv/bin/python benchmarks/bench_qstar_precision.py [--jobs 2] [--sweep FILE]
 
 Runs the sweep ``benchmarks/work_precision_hopper.yaml`` (150 pebbles, the quick-start hopper;
-the time step, the Newton tolerance and the neighbour skin each varied alone from the defaults,
-4 insertion seeds per setting) with ``polysq sweep``, then prints per setting the mean Q* over
-the seeds, its standard error, the mean wall time per case, and the deviation of the mean from
-the reference (the smallest time step). One bed's Q* scatters by about 10 %, so a setting's
-error is resolved only where it exceeds the standard errors. Finished cases are reused on rerun.
+the default time step and the reference, 0.05 Rayleigh steps, over 32 insertion seeds each; a
+coarser step, the Newton tolerance and the neighbour skin each varied alone from the defaults
+over 4 seeds) with ``polysq sweep``, then prints per setting the mean Q* over the seeds, its
+standard error, the mean wall time per case, and the deviation of the mean from the reference
+with its standard error. One bed's Q* scatters by about 8 %, so a setting's error is resolved
+only where it exceeds the standard errors. Finished cases are reused on rerun.
 """
 
 from __future__ import annotations
@@ -21,14 +22,16 @@ from collections import defaultdict
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
-REFERENCE = "wp-dt005"
+REFERENCE = "dt 0.05 t_R"
 
 
-def setting(name: str) -> str:
-    """The setting of a case: its name without the seed suffix; grid cases are the defaults."""
-    if name.startswith("wp-"):
-        return name.rsplit("-s", 1)[0]
-    return "defaults"
+def setting(case: dict) -> str:
+    """The setting of a case: an extra case's name without the seed suffix; a grid case's time
+    step (the grid crosses seeds with the default step and the reference)."""
+    if case["name"].startswith("wp-"):
+        return case["name"].rsplit("-s", 1)[0]
+    fraction = case["params"].get("time_step.rayleigh_fraction", 0.15)
+    return "defaults" if fraction == 0.15 else f"dt {fraction:g} t_R"
 
 
 def main() -> None:
@@ -44,7 +47,7 @@ def main() -> None:
     record = json.loads((plan.folder / "sweep.json").read_text())
     groups: dict[str, list[dict]] = defaultdict(list)
     for case in record["cases"]:
-        groups[setting(case["name"])].append(case)
+        groups[setting(case)].append(case)
 
     def wall_time(case) -> float | None:
         """Simulation wall time of a finished case: its stages' done.json, summed."""
@@ -61,12 +64,15 @@ def main() -> None:
 
     ref, ref_sem, _, _ = stats(groups.get(REFERENCE, []))
     print(f"{'setting':16s} {'runs':>4s} {'Q* mean kg/s':>13s} {'std err':>9s} "
-          f"{'vs ref':>8s} {'wall s/case':>11s}")
+          f"{'vs ref':>8s} {'+-':>6s} {'wall s/case':>11s}")
     for name, cases in sorted(groups.items()):
         mean, sem, wall, n = stats(cases)
         dev = (mean - ref) / ref if ref == ref and ref else math.nan
-        print(f"{name:16s} {n:4d} {mean:13.5g} {sem:9.2g} {dev:+8.1%} {wall:11.1f}")
-    print(f"reference: {REFERENCE} (dt = 0.05 Rayleigh step), std err {ref_sem:.2g} kg/s")
+        # Standard error of the deviation: independent seeds in both settings.
+        dev_sem = math.hypot(sem, ref_sem) / ref if name != REFERENCE and ref else 0.0
+        print(f"{name:16s} {n:4d} {mean:13.5g} {sem:9.2g} {dev:+8.1%} {dev_sem:6.1%} "
+              f"{wall:11.1f}")
+    print(f"reference: {REFERENCE} (0.05 Rayleigh steps), std err {ref_sem:.2g} kg/s")
 
 
 if __name__ == "__main__":
