@@ -96,6 +96,9 @@ BAD = {
                                ["species[0].count = true", "integer"], "species:"),
     "type-gravity-scalar": case("seed: 5\n", "seed: 5\ngravity: 9.81\n",
                                 ["gravity = 9.81", "list"], "gravity"),
+    "choice-rolling-model": case("seed: 5\n", "seed: 5\ncontact: {rolling_model: spring}\n",
+                                 ["contact.rolling_model = 'spring'",
+                                  "must be 'constant_torque' or 'elastic_plastic'"], "contact:"),
     "type-stages-mapping": Bad("run", TEXT.split("stages:")[0] + "stages: {kind: packing}\n"
                                + "output:" + TEXT.split("output:")[1],
                                ("stages: must be a list",), "stages:"),
