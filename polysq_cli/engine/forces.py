@@ -5,7 +5,9 @@ neighbour list and mesh candidate builds (when the kernel reports that a particl
 half the skin), growing the wall-contact buffers, and turning counters into ``StepStats``. The
 kernel runs the steps between such events (DESIGN.md §3 operation list) and dispatches each pair
 class to its own geometry kernel; kernels of classes absent from the scene are never called
-(DESIGN.md rule 3). Gravity is applied by the integrator.
+(DESIGN.md rule 3). Gravity is applied by the integrator. The kernel is called only as loaded
+from numba's cache (``engine.cached``), so every process runs the same machine code and a resumed
+run repeats an uninterrupted one bit for bit.
 """
 
 from __future__ import annotations
