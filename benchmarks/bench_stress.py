@@ -564,6 +564,27 @@ def surface_samples(target, r: float, h: float, a: float = BLOCK_HALF) -> np.nda
     return np.concatenate(pts)
 
 
+def impact_scene(shape_name: str, feature: str, speed: float, elastic: bool, dt_ratio: float,
+                 seed: int) -> tuple[Scene, np.ndarray]:
+    """The scene of ``impact`` and the approach normal: one body in orientation ``seed``, its
+    bounding sphere 0.2 bounding radii clear of the feature's target point, moving at ``speed``
+    against the normal; the plane z = 0 or the block's mesh; no gravity."""
+    s, force = shape(shape_name)
+    plane = feature == "plane"
+    scene = Scene.build([s], [ELASTIC if elastic else DISSIPATIVE], 1,
+                        dt=dt_ratio * rayleigh_step(), gravity=(0.0, 0.0, 0.0),
+                        planes=Planes.of([0, 0, 0], [0, 0, 1]) if plane else None)
+    if force:
+        scene.shapes.shape_class[0] = SQ
+    if not plane:
+        scene.walls = block_walls()
+    target, normal = FEATURES[feature]
+    n = np.asarray(normal) / np.linalg.norm(normal)
+    q = random_quaternions(np.random.default_rng(seed), 1)[0]
+    scene.place(0, np.asarray(target) + n * 1.2 * s.bounding_radius, q, vel=-speed * n)
+    return scene, n
+
+
 def impact(shape_name: str, feature: str, speed: float, elastic: bool, dt_ratio: float = 0.15,
            seed: int = 3) -> Row:
     """One body at ``speed`` along the approach normal onto a feature of the block, no gravity.
@@ -579,22 +600,11 @@ def impact(shape_name: str, feature: str, speed: float, elastic: bool, dt_ratio:
     left the wall (v_G . grad dist > 0), E_after <= E_before (elastic: |E_after / E_before - 1|
     <= ELASTIC_TOL).
     """
-    s, force = shape(shape_name)
-    material = ELASTIC if elastic else DISSIPATIVE
+    scene, n = impact_scene(shape_name, feature, speed, elastic, dt_ratio, seed)
     plane = feature == "plane"
-    scene = Scene.build([s], [material], 1, dt=dt_ratio * rayleigh_step(),
-                        gravity=(0.0, 0.0, 0.0),
-                        planes=Planes.of([0, 0, 0], [0, 0, 1]) if plane else None)
-    if force:
-        scene.shapes.shape_class[0] = SQ
-    if not plane:
-        scene.walls = block_walls()
-    target, normal = FEATURES[feature]
-    n = np.asarray(normal) / np.linalg.norm(normal)
-    q = random_quaternions(np.random.default_rng(seed), 1)[0]
-    r = s.bounding_radius
+    target = FEATURES[feature][0]
+    r = float(scene.shapes.r_bound[0])
     r_g = r + float(np.linalg.norm(scene.shapes.centroid[0]))  # bounding radius about G
-    scene.place(0, np.asarray(target) + n * 1.2 * r, q, vel=-speed * n)
     row = Row("impact", f"{shape_name} -> {feature} {speed:g} m/s"
               + (" elastic" if elastic else ""), dt_ratio)
     p = scene.particles

@@ -4,8 +4,8 @@ bodies").
 
     .venv/bin/python benchmarks/probe_impact_switch.py SEED DT_RATIO     # e.g. 3 0.15
 
-Same set-up as ``bench_stress.impact(..., "plane", 10.0, elastic=True)``: no gravity, restitution
-1, no friction, 10 m/s along -z from 1.2 bounding radii above the plane.
+The set-up is ``bench_stress.impact``'s (``impact_scene``): no gravity, restitution 1, no
+friction, 10 m/s along -z from 1.2 bounding radii above the plane.
 """
 
 import sys
@@ -16,22 +16,14 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import bench_stress as bs  # noqa: E402
-from polysq_cli.engine.scene import Planes, Scene  # noqa: E402
 from polysq_cli.engine.step import advance, prime  # noqa: E402
-from polysq_cli.kernels.constants import SQ  # noqa: E402
 from polysq_cli.kernels.quat import quat_to_rot  # noqa: E402
 
 
 def main() -> None:
     seed, dt_ratio = int(sys.argv[1]), float(sys.argv[2])
-    s, force = bs.shape("cube")
-    scene = Scene.build([s], [bs.ELASTIC], 1, dt=dt_ratio * bs.rayleigh_step(),
-                        gravity=(0.0, 0.0, 0.0), planes=Planes.of([0, 0, 0], [0, 0, 1]))
-    if force:
-        scene.shapes.shape_class[0] = SQ
-    q = bs.random_quaternions(np.random.default_rng(seed), 1)[0]
-    r = s.bounding_radius
-    scene.place(0, (0.0, 0.0, 1.2 * r), q, vel=(0.0, 0.0, -10.0))
+    scene, _ = bs.impact_scene("cube", "plane", 10.0, True, dt_ratio, seed)
+    r = float(scene.shapes.r_bound[0])
     prime(scene)
     p = scene.particles
     e0 = prev = bs.kinetic_energy(scene)

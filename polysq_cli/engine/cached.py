@@ -45,12 +45,23 @@ class CacheLoaded:
         d = self.dispatcher
         d.disable_compile(False)
         try:
-            if sig not in d.overloads and d._cache.load_overload(sig, d.targetctx) is None:
+            if sig not in d.overloads and not _in_cache(d, sig):
                 _compile_in_child(d, sig)
-            d.compile(sig)
+            d.compile(sig)  # loads it from the cache
         finally:
             if d.signatures:
                 d.disable_compile()
+
+
+def _in_cache(dispatcher, sig: tuple) -> bool:
+    """Whether numba's cache index holds ``sig`` for the kernel's current source, read from the
+    index alone (``Cache.load_overload`` would also load and link the code, which the
+    ``compile`` that follows does again)."""
+    cache = dispatcher._cache
+    if not hasattr(cache, "_cache_file"):
+        return True  # a kernel without a cache: nothing a child could write, compile here
+    key = cache._index_key(sig, dispatcher.targetctx.codegen())
+    return key in cache._cache_file._load_index()
 
 
 _CHILD = """

@@ -233,8 +233,8 @@ def rolling_spring(spring, w_rel, fn_abs, delta, r_eff, e_star, nu, mu_r, dt):
     mz = spring[2] - k_r * w_rel[2] * dt
     m_max = mu_r * r_eff * fn_abs
     m2 = mx * mx + my * my + mz * mz
-    if m2 > m_max * m_max:
-        scale = m_max / math.sqrt(m2) if m2 > 0.0 else 0.0
+    if m2 > m_max * m_max:  # then m2 > 0
+        scale = m_max / math.sqrt(m2)
         mx *= scale
         my *= scale
         mz *= scale
