@@ -2,6 +2,16 @@
 
 ``cache=True`` keeps compiled kernels between processes. fastmath is enabled without ``nnan`` and
 ``ninf`` because the Newton solvers test their iterates for NaN and Inf.
+
+Reference counting. numba counts references to every array a function holds (its runtime,
+NRT): an atomic increment and decrement per array argument and alias, at every call that LLVM
+does not inline. Kernels only read and write the arrays they are given, so for them the count
+is pure cost, and it is large where a hot loop calls a big helper with many arrays: a
+particle's mesh rows (``geom_mesh._particle_rows``, 30 arrays) paid about 290 ns per call in
+reference counts alone, and two threads counting the same arrays contend for their cache lines.
+Serial kernels are therefore compiled without it (numba's ``_nrt=False``); such a kernel cannot
+allocate arrays, which the compiler reports. Parallel kernels keep it (their scheduling
+allocates), as do serial kernels that allocate or call parallel ones (``refcounted=True``).
 """
 
 import numba
@@ -9,10 +19,18 @@ import numba
 FASTMATH = {"nsz", "arcp", "contract", "afn", "reassoc"}
 
 
-def jit(func=None, **kwargs):
-    """``numba.njit`` with the project's options; usable bare (``@jit``) or with overrides."""
+def jit(func=None, *, refcounted=None, **kwargs):
+    """``numba.njit`` with the project's options; usable bare (``@jit``) or with overrides.
+
+    ``refcounted``: keep numba's reference counting (module docstring); default True for
+    ``parallel=True`` kernels and False for the others.
+    """
     options = {"cache": True, "fastmath": FASTMATH, "nogil": True}
     options.update(kwargs)
+    if refcounted is None:
+        refcounted = bool(options.get("parallel", False))
+    if not refcounted:
+        options["_nrt"] = False
     if func is None:
         return lambda f: numba.njit(**options)(f)
     return numba.njit(**options)(func)

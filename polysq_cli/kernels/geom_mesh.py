@@ -104,6 +104,8 @@ ARC_SAMPLES = 8
 ARC_TOL = 1e-12
 # Longest fan walked round a vertex.
 MAX_FAN = 256
+# Particle chunks of geom_mesh's parallel loop.
+CHUNKS = 256
 
 _ZERO3 = (0.0, 0.0, 0.0)
 _IDENT = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
@@ -758,6 +760,34 @@ def _vertex_row(r, k, v, O, R, semi, n1, n2, sphere, rb, vertices, edges, edge_o
 
 # ---------------------------------------------------------------------------- array kernels
 @jit
+def _particle_range(k0, k1, cand_start, cand_tri, origin, rot, shape_id, shape_class, semi_axes,
+                    blockiness, r_bound, centroid, active, vertices, triangles, normals,
+                    tri_active, edges, edge_triangles, triangle_edges, edge_convex,
+                    vertex_convex, edge_owner, vertex_owner, vertex_edge_start, vertex_edge,
+                    tri_region, coplanar_cos, tol, max_iter, face, slot):
+    """``_particle_rows`` of particles k0 .. k1 - 1 (no slots for inactive ones); returns the
+    number of solves that did not converge."""
+    fails = 0
+    for k in range(k0, k1):
+        c0 = cand_start[k]
+        c1 = cand_start[k + 1]
+        if c1 == c0:
+            continue
+        if not active[k]:
+            for r in range(c0, c1):
+                for j in range(N_SLOTS):
+                    slot[r, j, 0] = 0.0
+            continue
+        fails += _particle_rows(k, c0, c1, cand_tri, origin, rot, shape_id, shape_class,
+                                semi_axes, blockiness, r_bound, centroid, vertices, triangles,
+                                normals, tri_active, edges, edge_triangles, triangle_edges,
+                                edge_convex, vertex_convex, edge_owner, vertex_owner,
+                                vertex_edge_start, vertex_edge, tri_region, coplanar_cos, tol,
+                                max_iter, face, slot)
+    return fails
+
+
+@jit
 def _compact(cand_start, cand_tri, triangles, triangle_edges, slot, out_particle, out_kind,
              out_feature, out_triangle, out_overlap, out_normal, out_point):
     """Copy the filled slots to the output rows in (particle, candidate row, slot) order.
@@ -875,21 +905,20 @@ def geom_mesh(cand_start, cand_tri, origin, rot, shape_id, shape_class, semi_axe
         Number of contacts. When it exceeds C nothing is written to the outputs; the scratch is
         still filled, so ``mesh_compact`` can fill larger outputs without recomputing.
     """
+    n = cand_start.shape[0] - 1
+    # Chunks of particles, so that the reference counts of a parallel loop's calls are paid
+    # once per chunk, not per particle (kernels._jit); each particle writes only its own rows,
+    # so neither the chunking nor the thread count changes a value.
+    n_chunks = min(n, CHUNKS)
     fails = 0
-    for k in numba.prange(cand_start.shape[0] - 1):
-        c0 = cand_start[k]
-        c1 = cand_start[k + 1]
-        if not active[k]:
-            for r in range(c0, c1):
-                for j in range(N_SLOTS):
-                    slot[r, j, 0] = 0.0
-            continue
-        fails += _particle_rows(k, c0, c1, cand_tri, origin, rot, shape_id, shape_class,
-                                semi_axes, blockiness, r_bound, centroid, vertices, triangles,
-                                normals, tri_active, edges, edge_triangles, triangle_edges,
-                                edge_convex,
-                                vertex_convex, edge_owner, vertex_owner, vertex_edge_start,
-                                vertex_edge, tri_region, coplanar_cos, tol, max_iter, face, slot)
+    for c in numba.prange(n_chunks):
+        fails += _particle_range(c * n // n_chunks, (c + 1) * n // n_chunks, cand_start,
+                                 cand_tri, origin, rot, shape_id, shape_class, semi_axes,
+                                 blockiness, r_bound, centroid, active, vertices, triangles,
+                                 normals, tri_active, edges, edge_triangles, triangle_edges,
+                                 edge_convex, vertex_convex, edge_owner, vertex_owner,
+                                 vertex_edge_start, vertex_edge, tri_region, coplanar_cos, tol,
+                                 max_iter, face, slot)
     n_failed[0] = fails
     return _compact(cand_start, cand_tri, triangles, triangle_edges, slot, out_particle, out_kind,
                     out_feature, out_triangle, out_overlap, out_normal, out_point)

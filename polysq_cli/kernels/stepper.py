@@ -91,6 +91,21 @@ def _note(stats, fstats, ratio, i, j, kind, wall):
 
 
 @jit
+def _note_walls(k, wall_p, wall_w, overlap, r_eq, kind, stats, fstats):
+    """``_note`` for the first k wall-contact rows (overlap / r_eq of the particle): one call,
+    the running maximum kept in a register."""
+    best = -1.0
+    worst = -1
+    for r in range(k):
+        ratio = overlap[r] / r_eq[wall_p[r]]
+        if ratio > best:
+            best = ratio
+            worst = r
+    if worst >= 0:
+        _note(stats, fstats, best, wall_p[worst], -1, kind, wall_w[worst])
+
+
+@jit
 def _plane_geometry(part, shp, pose, planes, pbuf):
     """Plane contacts of this step into the ``new`` plane buffers; -1 when they do not fit."""
     active = part[12]
@@ -102,7 +117,7 @@ def _plane_geometry(part, shp, pose, planes, pbuf):
                        pl_point, pl_normal, pl_active, new_p, new_w, new_ov, new_pt)
 
 
-@jit
+@jit(refcounted=True)
 def _mesh_geometry(part, shp, pose, mesh, mbuf, tol, max_iter):
     """Mesh contacts of this step (geom_mesh) into the mesh output buffers; returns their count
     (larger than the buffers when they do not fit) and the number of failed solves."""
@@ -120,7 +135,7 @@ def _mesh_geometry(part, shp, pose, mesh, mbuf, tol, max_iter):
     return count, n_failed[0]
 
 
-@jit
+@jit(refcounted=True)
 def _pairs(part, shp, pose, pairs, pscr, pair_params, tol, max_iter, dt, stats, fstats):
     """Particle-particle contacts: geometry per pair class, law, serial reduction."""
     pos, vel, quat, angmom, force_total, torque_total, omega, mass, inertia, r_eq, material_id, \
@@ -157,6 +172,8 @@ def _pairs(part, shp, pose, pairs, pscr, pair_params, tol, max_iter, dt, stats, 
     # the contact rows in ascending order, the largest overlap ratio.
     n_iter = 0
     c = 0
+    best = -1.0
+    worst = -1
     for k in range(m):
         n_iter += iters[k]
         if touch[k]:
@@ -165,9 +182,12 @@ def _pairs(part, shp, pose, pairs, pscr, pair_params, tol, max_iter, dt, stats, 
                 continue
             contact_rows[c] = k
             c += 1
-            i = pair_i[k]
-            j = pair_j[k]
-            _note(stats, fstats, overlap[k] / min(r_eq[i], r_eq[j]), i, j, WORST_PAIR, -1)
+            ratio = overlap[k] / min(r_eq[pair_i[k]], r_eq[pair_j[k]])
+            if ratio > best:
+                best = ratio
+                worst = k
+    if worst >= 0:
+        _note(stats, fstats, best, pair_i[worst], pair_j[worst], WORST_PAIR, -1)
     stats[S_FAILURES] += failures
     stats[S_ITERATIONS] += n_iter
     stats[S_SLIDING] += law_hertz_mindlin(law_rows, pair_i, pair_j, touch, overlap, normal, point,
@@ -179,7 +199,7 @@ def _pairs(part, shp, pose, pairs, pscr, pair_params, tol, max_iter, dt, stats, 
     stats[S_CONTACTS] += c
 
 
-@jit
+@jit(refcounted=True)
 def _planes(part, planes, pbuf, counts, k, pair_params, dt, stats, fstats):
     """Law and reduction of the ``k`` plane contacts in the ``new`` buffers, history carried
     from the previous step's list (both sorted by (particle, plane))."""
@@ -203,8 +223,7 @@ def _planes(part, planes, pbuf, counts, k, pair_params, dt, stats, fstats):
     reduce_wall_forces(new_p, new_w, rows[:k], force, torque, force_total, torque_total,
                        plane_total)
     stats[S_WALL_CONTACTS] += k
-    for r in range(k):
-        _note(stats, fstats, new_ov[r] / r_eq[new_p[r]], new_p[r], -1, WORST_PLANE, new_w[r])
+    _note_walls(k, new_p, new_w, new_ov, r_eq, WORST_PLANE, stats, fstats)
     # The new list becomes the old one.
     for r in range(k):
         old_p[r] = new_p[r]
@@ -214,7 +233,7 @@ def _planes(part, planes, pbuf, counts, k, pair_params, dt, stats, fstats):
     counts[0] = k
 
 
-@jit
+@jit(refcounted=True)
 def _mesh(part, mesh, mbuf, counts, k, pair_params, dt, stats, fstats):
     """Law and reduction of the ``k`` mesh contacts in geom_mesh's outputs: sorted by
     (particle, feature key), history carried per (particle, feature) from the last step."""
@@ -262,8 +281,7 @@ def _mesh(part, mesh, mbuf, counts, k, pair_params, dt, stats, fstats):
     reduce_wall_forces(new_p, new_w, rows[:k], force, torque, force_total, torque_total,
                        wall_total)
     stats[S_WALL_CONTACTS] += k
-    for r in range(k):
-        _note(stats, fstats, new_ov[r] / r_eq[new_p[r]], new_p[r], -1, WORST_MESH, new_w[r])
+    _note_walls(k, new_p, new_w, new_ov, r_eq, WORST_MESH, stats, fstats)
     for r in range(k):
         old_p[r] = new_p[r]
         old_key[r] = new_key[r]
@@ -272,7 +290,7 @@ def _mesh(part, mesh, mbuf, counts, k, pair_params, dt, stats, fstats):
     counts[1] = k
 
 
-@jit
+@jit(refcounted=True)
 def _evaluate(part, shp, pose, pairs, pscr, planes, pbuf, mesh, mbuf, counts, build, skin,
               pair_params, tol, max_iter, dt, stats, fstats):
     """One force evaluation at the current state; returns RUN_DONE or why it could not."""
@@ -322,7 +340,7 @@ def _evaluate(part, shp, pose, pairs, pscr, planes, pbuf, mesh, mbuf, counts, bu
     return RUN_DONE
 
 
-@jit
+@jit(refcounted=True)
 def run_steps(n_steps, half_done, dt, gravity, stop_ratio, part, shp, pose, pairs, pscr, planes,
               pbuf, mesh, mbuf, counts, build, skin, pair_params, tol, max_iter, stats, fstats):
     """Advance up to ``n_steps`` steps (module docstring); ``n_steps = 0`` evaluates the forces
