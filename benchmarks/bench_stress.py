@@ -41,7 +41,8 @@ dissipative: restitution 0.5, friction 0.3, tangential damping 0.3):
 * ``dt``: a 27-body cube-like bed (n = 6) settling from a loose lattice into a mesh box, for
   dt = 0.05 .. 1.5 (and 3, 6) x the Rayleigh step, dissipative and elastic; a sphere bed,
   elastic, at 0.05 .. 1.5 (its contact force is the exact gradient of the Hertz energy, so its
-  energy error is the integrator's alone);
+  energy error is the integrator's alone). Above ``guard.max_time_step_ratio`` (1) the default
+  guard stops a bed at its first check;
 * ``shape``: the same bed for blockiness n = 2 .. 10 (n = 2 also forced through the superquadric
   kernel), ellipsoids and cylinders of aspect ratio 1:2 and 1:5 (prolate and oblate), the pebble,
   the hemisphere sliver (preset "hemisphere", rx- = r0 / 600), at 0.15 x Rayleigh;
@@ -486,8 +487,10 @@ def escaped(b: Bed, lid: bool) -> np.ndarray:
 
 
 def run_bed(group: str, label: str, names: list[str], n: int, dt_ratio: float, elastic: bool,
-            seconds: float, seed: int = 1, samples: int = 3000) -> Row:
-    """A bed settling (dissipative) or bouncing (elastic, closed by a lid) for ``seconds``."""
+            seconds: float, seed: int = 1, samples: int = 3000,
+            guard_settings: dict | None = None) -> Row:
+    """A bed settling (dissipative) or bouncing (elastic, closed by a lid) for ``seconds``;
+    ``guard_settings``: fields of ``config.schema.Guard`` other than the defaults."""
     material = ELASTIC if elastic else DISSIPATIVE
     b = bed(names, n, dt_ratio, material, seed=seed, lid=elastic)
     scene = b.scene
@@ -501,7 +504,7 @@ def run_bed(group: str, label: str, names: list[str], n: int, dt_ratio: float, e
             raise Tunnelled(f"particle {int(bad[0])} passed a wall at step {sc.step}")
 
     try:
-        guard = make_guard(scene, group)
+        guard = make_guard(scene, group, **(guard_settings or {}))
         mon = run_steps(scene, steps, row, guard, energy_every=max(1, steps // samples),
                         chunk=max(1, min(500, steps // 20)), after_chunk=walls_hold)
     except Exception as exc:  # noqa: BLE001 - scene or guard construction

@@ -144,10 +144,14 @@ def check_case(case: Case) -> tuple[list[Problem], list[Problem]]:
         where = ("time_step", "dt") if ts.dt is not None else ("time_step", "rayleigh_fraction")
         value = ts.dt if ts.dt is not None else ts.rayleigh_fraction
         dt_r = derive.case_rayleigh_time_step(case)
+        limit = case.guard.max_time_step_ratio
         if ts.dt is not None and ts.dt > dt_r:
+            stop = ("the guard will stop the run (guard.max_time_step_ratio = "
+                    f"{limit:g})" if case.guard.enabled and ts.dt > limit * dt_r
+                    else "expect instability")
             warnings.append(Problem(where, value,
                                     f"is {ts.dt / dt_r:.2g} x the Rayleigh step {dt_r:.3g} s; "
-                                    f"expect instability (try <= {0.2 * dt_r:.2g} s)"))
+                                    f"{stop} (try <= {0.2 * dt_r:.2g} s)"))
         t_c = derive.case_contact_duration(case)
         if t_c / dt < 20.0:
             warnings.append(Problem(where, value,

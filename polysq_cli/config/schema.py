@@ -348,6 +348,19 @@ class Guard(Strict):
                     "energy is not counted, so its release between two checks counts as a rise: "
                     "up to 0.04 in beds of restitution 1; off without gravity or with moving "
                     "walls) [-]")
+    max_time_step_ratio: float = Field(
+        1.0, gt=0.0, allow_inf_nan=False,
+        description="Largest allowed time step as a multiple of the Rayleigh step of the "
+                    "smallest species; a larger one stops the run at its first check (every bed "
+                    "of the stress matrix is stable up to 1, and at 1.5 a dissipative bed of "
+                    "cubes gains energy: benchmarks/RESULTS.md) [-]")
+    min_contact_steps: float = Field(
+        3.0, ge=0.0, allow_inf_nan=False,
+        description="Fewest time steps a Hertz contact may last at the speed of the fastest "
+                    "particle (a head-on contact with its own kind, checked every "
+                    "check_interval): below it the step cannot resolve the collision (velocity "
+                    "Verlet is unstable below about 1.6 steps per contact and makes energy in "
+                    "each one well before that); 0 switches the check off [-]")
 
 
 class Output(Strict):

@@ -7,12 +7,16 @@ gives the same numbers as an unguarded one):
   smaller body (the force evaluation reports it anyway, so this costs one comparison);
 * when a step fails with ValueError (a NaN position makes the neighbour search refuse its
   input within one step), the scan below, so the run stops with a diagnosis, not a traceback;
+* at the first check, the time step against ``max_time_step_ratio`` x the Rayleigh step;
 * every ``check_interval``, one pass over the particles (``kernels.guard.scan_state``): a NaN or
   Inf anywhere in the state, a mass centre outside the wall meshes' bounding box widened by
   ``domain_margin`` bounding radii (open above: containers have no lid) or more than a bounding
   radius behind an infinite plane wall
-  (a particle through a wall), a speed above ``max_speed`` (runaway kinetic energy), and a rise
-  of the mechanical energy above ``max_energy_gain`` x M g d_eq (runaway energy, below).
+  (a particle through a wall), a speed above ``max_speed`` (runaway kinetic energy), a speed at
+  which a Hertz contact lasts fewer than ``min_contact_steps`` steps (a time step too coarse for
+  the collisions: the contact of the fastest particle with its own kind, head on,
+  PHYSICS.md §6), and a rise of the mechanical energy above ``max_energy_gain`` x M g d_eq
+  (runaway energy, below).
 
 The energy criterion (``kernels.guard.scan_energy``, at the same scans) tracks the kinetic
 (translational + rotational) plus gravitational energy of the active particles. With dissipation
@@ -37,8 +41,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from polysq_cli.config.derive import contact_duration
 from polysq_cli.kernels.guard import (GUARD_ESCAPED, GUARD_NOT_FINITE, GUARD_TOO_FAST,
                                       scan_energy, scan_state)
+from polysq_cli.kernels.law_params import P_ESTAR
 from polysq_cli.pipeline.stages import every
 from polysq_cli.state.particles import ACTIVE
 
@@ -68,6 +74,8 @@ class StateGuard:
     period: int                # steps between scans
     newton_failures: int = 0   # of the stage so far (set by the stage loop)
     max_energy_gain: float = math.inf  # of M g d_eq; inf: no energy criterion
+    min_contact_steps: float = 0.0  # 0: no contact-resolution criterion
+    max_time_step_ratio: float = math.inf  # of the Rayleigh step
     # The energy criterion's state: the rise above the running minimum (J) and when that minimum
     # was seen (s); the largest single-scan change and the largest rise seen, as fractions of
     # M g d_eq (diagnostics, read by benchmarks/bench_stress.py).
@@ -113,7 +121,9 @@ class StateGuard:
         gain = settings.max_energy_gain \
             if np.any(scene.gravity != 0.0) and not moving else math.inf
         return cls(stage, scene.dt, rayleigh_step, 2.0 * settings.max_overlap, max_speed,
-                   lo, hi, every(settings.check_interval, scene.dt), max_energy_gain=gain)
+                   lo, hi, every(settings.check_interval, scene.dt), max_energy_gain=gain,
+                   min_contact_steps=settings.min_contact_steps,
+                   max_time_step_ratio=settings.max_time_step_ratio)
 
     # ------------------------------------------------------------------ checks
     def after_step(self, scene, stats) -> None:
@@ -131,7 +141,12 @@ class StateGuard:
                        overlap_fraction=share)
 
     def check(self, scene) -> None:
-        """The periodic scan: non-finite state, escaped particles, runaway speeds and energy."""
+        """The periodic scan: non-finite state, escaped particles, runaway speeds, unresolved
+        collisions and runaway energy."""
+        if self.dt > self.max_time_step_ratio * self.rayleigh_step:
+            self._stop(scene, "time step", "the time step is above guard.max_time_step_ratio = "
+                                           f"{self.max_time_step_ratio:g} x the Rayleigh step",
+                       [])
         p = scene.particles
         active = p.status == ACTIVE
         code, k, value, fastest, top = scan_state(p.pos, p.vel, p.quat, p.angmom, active,
@@ -150,7 +165,28 @@ class StateGuard:
             self._stop(scene, "too fast", f"particle {k} moves at {top:.3g} m/s "
                                           f"(guard.max_speed = {self.max_speed:.3g} m/s): "
                                           "runaway kinetic energy", [k], speed=top)
+        self._check_contact_steps(scene, fastest, top)
         self._check_energy(scene, active)
+
+    def _check_contact_steps(self, scene, k: int, speed: float) -> None:
+        """Collisions the step cannot resolve: a head-on Hertz contact of particle k (the
+        fastest) with a body of its own kind at ``speed`` lasts t_c = 2.87 (m*^2 / (R* E*^2
+        v))^(1/5), m* = m / 2, R* = r_eq / 2 (PHYSICS.md §6); fewer than ``min_contact_steps``
+        steps of it stop the run."""
+        if not (self.min_contact_steps > 0.0 and k >= 0 and speed > 0.0):
+            return
+        p = scene.particles
+        mat = int(p.material_id[k])
+        e_star = float(scene.pair_params[mat, mat, P_ESTAR])
+        t_c = contact_duration(0.5 * float(p.mass[k]), 0.5 * float(p.r_eq[k]), e_star, speed)
+        steps = t_c / self.dt
+        if steps < self.min_contact_steps:
+            self._stop(scene, "contact steps",
+                       f"particle {k} moves at {speed:.3g} m/s, where a Hertz contact lasts "
+                       f"{t_c:.3g} s = {steps:.3g} steps (guard.min_contact_steps = "
+                       f"{self.min_contact_steps:g}): the time step cannot resolve the "
+                       f"collisions (dt <= {t_c / 20.0:.2g} s gives 20 steps)", [k],
+                       speed=speed, contact_steps=steps)
 
     def _check_energy(self, scene, active) -> None:
         """Runaway energy: the rise above the lowest mechanical energy seen, over the particles

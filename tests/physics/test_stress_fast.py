@@ -99,21 +99,38 @@ def test_the_missed_contact_check_can_fire():
 
 
 # ---------------------------------------------------------------------------- time step
+# The time-step limit and the contact-resolution check stop these beds at their first checks;
+# raised and off, the runaway criteria themselves are tested.
+RUNAWAY_ONLY = {"max_time_step_ratio": 100.0, "min_contact_steps": 0.0}
+
+
+@pytest.mark.parametrize("ratio", [1.5, 3.0])
+def test_a_bed_past_the_rayleigh_step_stops_at_the_first_check(ratio):
+    row = bs.run_bed("dt", "cube x27", ["cube"], 27, ratio, False, 0.01)
+    assert row.outcome == "guarded stop", (row.outcome, row.reason)
+    assert row.reason.split(" at step")[0] == "time step"
+    assert row.steps == bs.make_guard(bs.bed(["cube"], 27, ratio, bs.DISSIPATIVE).scene,
+                                      "dt").period
+
+
 @pytest.mark.parametrize("ratio", [3.0, 6.0])
 def test_guard_stops_a_bed_far_past_the_rayleigh_step(ratio):
     """The script's beds at 3 and 6 x the Rayleigh step blow up; the guard must stop them (a
     GuardStop naming an overlap, a runaway speed or energy gain, an escape or a non-finite
     state) before any NaN goes unnoticed."""
-    row = bs.run_bed("dt", "cube x27", ["cube"], 27, ratio, False, 0.03)
+    row = bs.run_bed("dt", "cube x27", ["cube"], 27, ratio, False, 0.03,
+                     guard_settings=RUNAWAY_ONLY)
     assert row.outcome == "guarded stop", (row.outcome, row.reason)
     assert row.reason.split(" at step")[0] in ("overlap", "too fast", "escaped", "not finite",
                                                "energy gain")
 
 
 def test_bed_at_1_5_rayleigh_steps_is_never_nan_without_a_stop():
-    """At 1.5 t_R the cube bed is not stopped by the guard (it gains a few % of M g d_eq at
-    contact onsets, which the script records); it must not crash, tunnel or go NaN."""
-    row = bs.run_bed("dt", "cube x27", ["cube"], 27, 1.5, False, 0.02)
+    """Past the time-step limit, at 1.5 t_R, the cube bed is not stopped by the runaway
+    criteria (it gains a few % of M g d_eq at contact onsets, which the script records); it
+    must not crash, tunnel or go NaN."""
+    row = bs.run_bed("dt", "cube x27", ["cube"], 27, 1.5, False, 0.02,
+                     guard_settings=RUNAWAY_ONLY)
     assert_no_failure_kind(row, "NaN", "crash", "tunnelling", "hang")
     if row.outcome != "guarded stop":
         # it ran to the end with a finite energy everywhere

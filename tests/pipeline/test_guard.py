@@ -148,7 +148,10 @@ def test_overlap_limit_and_likely_cause(tiny_scene):
 
 
 def test_too_large_a_time_step_stops_with_exit_code_3(tmp_path):
-    path = short_case(tmp_path, time_step={"dt": 8e-5})
+    # The runaway itself (overlap, speed or energy), so the time-step and contact-resolution
+    # stops, which would come first, are off.
+    path = short_case(tmp_path, time_step={"dt": 8e-5},
+                      guard={"min_contact_steps": 0, "max_time_step_ratio": 100})
     env = dict(os.environ, PYTHONPATH=str(ROOT))
     out = subprocess.run([sys.executable, "-m", "polysq_cli", "run", str(path), "--quiet"],
                          cwd=tmp_path, env=env, capture_output=True, text=True, timeout=300)
@@ -167,6 +170,77 @@ def test_too_large_a_time_step_stops_with_exit_code_3(tmp_path):
     assert len(pd.read_csv(sdir / "series.csv")) > 0
     with h5py.File(sdir / "trajectory.h5") as f:
         assert f["frames"]["time"].shape[0] >= 1
+
+
+def test_collisions_the_step_cannot_resolve_are_stopped(tiny_scene):
+    """The fastest particle's head-on Hertz contact against min_contact_steps: the closed form
+    t_c = 2.8683 (m*^2 / (R* E*^2 v))^(1/5) worked out here from the case's own numbers."""
+    case, scene = tiny_scene
+    scene = settled_copy(case, scene)
+    guard = guard_of(case, scene)
+    assert guard.min_contact_steps == case.guard.min_contact_steps == 3.0
+    p = scene.particles
+    mat = case.materials[next(iter(case.materials))]
+    e_star = mat.youngs_modulus / (2.0 * (1.0 - mat.poisson_ratio ** 2))
+    m_eff, r_eff = 0.5 * p.mass[7], 0.5 * p.r_eq[7]
+
+    def steps_at(v):
+        return 2.8683 * (m_eff ** 2 / (r_eff * e_star ** 2 * v)) ** 0.2 / scene.dt
+
+    # The speed where a contact lasts 3 steps; just below it the scan passes.
+    v3 = m_eff ** 2 / (r_eff * e_star ** 2) * (2.8683 / (3.0 * scene.dt)) ** 5
+    assert math.isclose(steps_at(v3), 3.0, rel_tol=1e-9)
+    p.vel[7] = (0.0, 0.0, -0.99 * v3)
+    guard.max_speed = 10.0 * v3
+    guard.max_energy_gain = math.inf  # a particle this fast is runaway energy too
+    guard.check(scene)
+    p.vel[7] = (0.0, 0.0, -1.01 * v3)
+    with pytest.raises(GuardStop) as err:
+        guard.check(scene)
+    d = err.value.details
+    assert d["kind"] == "contact steps" and d["particles"] == [7]
+    assert math.isclose(d["contact_steps"], steps_at(1.01 * v3), rel_tol=1e-9)
+    assert "guard.min_contact_steps = 3" in str(err.value) and "dt <= " in str(err.value)
+    guard.min_contact_steps = 0.0  # switched off
+    guard.check(scene)
+
+
+def test_a_time_step_too_coarse_for_the_collisions_stops_before_anything_else(tmp_path):
+    """1.5 x the Rayleigh step: the fall from the container lasts a few steps per contact;
+    the run stops with the contact-resolution diagnosis and exit code 3."""
+    case, _ = load_case(short_case(tmp_path))
+    path = short_case(tmp_path, time_step={"dt": 1.5 * case_rayleigh_time_step(case)},
+                      guard={"max_time_step_ratio": 2.0})
+    case, _ = load_case(path)
+    with pytest.raises(GuardStop) as err:
+        run_case(case)
+    d = err.value.details
+    assert d["kind"] == "contact steps", str(err.value)
+    assert d["contact_steps"] < case.guard.min_contact_steps
+    assert "x the Rayleigh step" in str(err.value)
+
+
+def test_a_time_step_above_the_rayleigh_step_stops_at_the_first_check(tmp_path):
+    case, _ = load_case(short_case(tmp_path))
+    t_r = case_rayleigh_time_step(case)
+    path = short_case(tmp_path, time_step={"dt": 1.2 * t_r})
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    out = subprocess.run([sys.executable, "-m", "polysq_cli", "run", str(path), "--quiet"],
+                         cwd=tmp_path, env=env, capture_output=True, text=True, timeout=300)
+    assert out.returncode == 3, out.stderr
+    warn = [x for x in out.stderr.splitlines() if x.startswith("warning:")]
+    assert any("the guard will stop the run (guard.max_time_step_ratio = 1)" in x for x in warn)
+    lines = [x for x in out.stderr.splitlines() if not x.startswith("warning:")]
+    assert len(lines) == 1 and lines[0].startswith("guard: packing: step 0 (t = 0 s): the time "
+                                                   "step is above guard.max_time_step_ratio = 1")
+    assert "1.2 x the Rayleigh step" in lines[0] and "rayleigh_fraction <=" in lines[0]
+    sdir = next((tmp_path / "runs").iterdir()) / "01_packing"
+    assert json.loads((sdir / "guard.json").read_text())["kind"] == "time step"
+    # At the limit itself the run goes on (the damping-instability test runs at 1.0).
+    (tmp_path / "at").mkdir()
+    case, _ = load_case(short_case(tmp_path / "at", time_step={"dt": t_r}))
+    scene = scene_from_case(case)
+    StateGuard.for_stage(case.guard, scene, "packing", t_r).check(scene)
 
 
 def test_the_guard_never_changes_a_stable_run(tmp_path):
