@@ -214,7 +214,7 @@ class _Run:
                      _work(s, "normal", (m, 3)), _work(s, "point", (m, 3)),
                      _work(s, "status", (m,), np.int64), _work(s, "iters", (m,), np.int64),
                      _work(s, "force", (m, 3)), _work(s, "torque_i", (m, 3)),
-                     _work(s, "torque_j", (m, 3)), _work(s, "contact_rows", (m,), np.int64))
+                     _work(s, "torque_j", (m, 3)))
         self.mesh = _mesh_tuple(s) if self.has_mesh else _no_mesh()
         self._mesh_buffers()
 

@@ -9,7 +9,8 @@ rows : (K,) int64, contact rows of this class. pair_i, pair_j : (C,) int64 parti
 origin : (N, 3) geometric origins, m. rot : (N, 9) shape-frame -> world rotations (row-major).
 shape_id : (N,) int64. semi_axes : (S, 6) m. blockiness : (S, 2) n1, n2. r_bound : (S,) m,
 bounding radius about the origin. hist : (C, N_HIST) contact history, read and written (warm
-start columns). tol, max_iter : Newton settings. Written per row: touch (bool), overlap (m),
+start columns). tol, max_iter : Newton settings. Written per row: touch (bool, the bodies
+overlap by a converged solve: a failed solve carries no force), overlap (m),
 normal (3, unit, from i to j), point (3, m, the midway point), status (ST_*), iters (Newton
 iterations). Returns the number of rows whose solve did not converge.
 
@@ -67,7 +68,7 @@ def _store(k, i, st, touching, ov, nx, ny, nz, X, mu, octp, it, L, Ri, origin, h
            overlap, normal, point, status, iters):
     status[k] = st
     iters[k] = it
-    touch[k] = touching
+    touch[k] = touching and st == ST_CONVERGED
     overlap[k] = ov * L if touching else 0.0
     normal[k, 0] = nx
     normal[k, 1] = ny

@@ -510,15 +510,21 @@ def reduce_forces(pair_i, pair_j, rows, force, torque_i, torque_j, force_total, 
     int, number of rows added.
     """
     for m in range(rows.shape[0]):
-        k = rows[m]
-        i = pair_i[k]
-        j = pair_j[k]
-        for d in range(3):
-            force_total[i, d] -= force[k, d]
-            force_total[j, d] += force[k, d]
-            torque_total[i, d] += torque_i[k, d]
-            torque_total[j, d] += torque_j[k, d]
+        add_pair_row(rows[m], pair_i, pair_j, force, torque_i, torque_j, force_total,
+                     torque_total)
     return rows.shape[0]
+
+
+@jit
+def add_pair_row(k, pair_i, pair_j, force, torque_i, torque_j, force_total, torque_total):
+    """Row k of ``reduce_forces``: its force and torques added to particles i then j."""
+    i = pair_i[k]
+    j = pair_j[k]
+    for d in range(3):
+        force_total[i, d] -= force[k, d]
+        force_total[j, d] += force[k, d]
+        torque_total[i, d] += torque_i[k, d]
+        torque_total[j, d] += torque_j[k, d]
 
 
 @jit

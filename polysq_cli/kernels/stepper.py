@@ -35,16 +35,15 @@ Statistics of the last step and sums over the call go to ``stats`` (int64, ``S_*
 
 from polysq_cli.kernels._jit import jit
 from polysq_cli.kernels.broadphase import needs_rebuild
-from polysq_cli.kernels.constants import ELLIPSOID, POLYSQ, SPHERE, SQ, ST_CONVERGED, \
-    ST_SEPARATED
+from polysq_cli.kernels.constants import ELLIPSOID, POLYSQ, SPHERE, SQ, ST_SEPARATED
 from polysq_cli.kernels.geom_mesh import geom_mesh
 from polysq_cli.kernels.geom_pairs import geom_polysq_polysq, geom_sphere_sphere, geom_sq_sq
 from polysq_cli.kernels.geom_wall import geom_planes
 from polysq_cli.kernels.history import carry_history
 from polysq_cli.kernels.integrate import (angular_velocity, integrate_first_half,
                                           integrate_second_half)
-from polysq_cli.kernels.law_hertz_mindlin import (law_hertz_mindlin, law_hertz_mindlin_wall,
-                                                  reduce_forces, reduce_wall_forces)
+from polysq_cli.kernels.law_hertz_mindlin import (add_pair_row, law_hertz_mindlin,
+                                                  law_hertz_mindlin_wall, reduce_wall_forces)
 from polysq_cli.kernels.pose import geometric_pose
 
 RUN_DONE = 0
@@ -135,15 +134,39 @@ def _mesh_geometry(part, shp, pose, mesh, mbuf, tol, max_iter):
     return count, n_failed[0]
 
 
+@jit
+def _reduce_pairs(pair_i, pair_j, touch, iters, overlap, r_eq, force, torque_i, torque_j,
+                  force_total, torque_total):
+    """One serial pass after the law: ``reduce_forces`` over the touching rows in ascending
+    order, the number of contacts, the Newton iterations and the largest overlap ratio.
+    Returns (contacts, iterations, largest ratio, its row or -1)."""
+    n_iter = 0
+    c = 0
+    best = -1.0
+    worst = -1
+    for k in range(pair_i.shape[0]):
+        n_iter += iters[k]
+        if not touch[k]:
+            continue
+        c += 1
+        add_pair_row(k, pair_i, pair_j, force, torque_i, torque_j, force_total, torque_total)
+        ratio = overlap[k] / min(r_eq[pair_i[k]], r_eq[pair_j[k]])
+        if ratio > best:
+            best = ratio
+            worst = k
+    return c, n_iter, best, worst
+
+
 @jit(refcounted=True)
 def _pairs(part, shp, pose, pairs, pscr, pair_params, tol, max_iter, dt, stats, fstats):
-    """Particle-particle contacts: geometry per pair class, law, serial reduction."""
+    """Particle-particle contacts: geometry per pair class, law, serial reduction (with the
+    counters of the evaluation)."""
     pos, vel, quat, angmom, force_total, torque_total, omega, mass, inertia, r_eq, material_id, \
         shape_id, active = part
     origin, rot = pose
     semi_axes, blockiness, r_bound = shp[1], shp[2], shp[3]
     pair_i, pair_j, hist, class_rows, class_start, law_rows = pairs
-    touch, overlap, normal, point, status, iters, force, torque_i, torque_j, contact_rows = pscr
+    touch, overlap, normal, point, status, iters, force, torque_i, torque_j = pscr
     m = pair_i.shape[0]
     if class_rows.shape[0] < m:
         # Rows of removed particles are not evaluated: they must not count as touching.
@@ -168,34 +191,16 @@ def _pairs(part, shp, pose, pairs, pscr, pair_params, tol, max_iter, dt, stats, 
             failures += geom_sq_sq(rows, pair_i, pair_j, origin, rot, shape_id, semi_axes,
                                    blockiness, r_bound, hist, tol, max_iter, touch, overlap,
                                    normal, point, status, iters)
-    # One pass: Newton iterations, non-converged rows carry no force (counted as failures),
-    # the contact rows in ascending order, the largest overlap ratio.
-    n_iter = 0
-    c = 0
-    best = -1.0
-    worst = -1
-    for k in range(m):
-        n_iter += iters[k]
-        if touch[k]:
-            if status[k] != ST_CONVERGED:
-                touch[k] = False
-                continue
-            contact_rows[c] = k
-            c += 1
-            ratio = overlap[k] / min(r_eq[pair_i[k]], r_eq[pair_j[k]])
-            if ratio > best:
-                best = ratio
-                worst = k
-    if worst >= 0:
-        _note(stats, fstats, best, pair_i[worst], pair_j[worst], WORST_PAIR, -1)
     stats[S_FAILURES] += failures
-    stats[S_ITERATIONS] += n_iter
     stats[S_SLIDING] += law_hertz_mindlin(law_rows, pair_i, pair_j, touch, overlap, normal, point,
                                           pos, vel, omega, quat, mass, inertia, r_eq,
                                           material_id, pair_params, hist, dt, force, torque_i,
                                           torque_j)
-    reduce_forces(pair_i, pair_j, contact_rows[:c], force, torque_i, torque_j, force_total,
-                  torque_total)
+    c, n_iter, best, worst = _reduce_pairs(pair_i, pair_j, touch, iters, overlap, r_eq, force,
+                                           torque_i, torque_j, force_total, torque_total)
+    if worst >= 0:
+        _note(stats, fstats, best, pair_i[worst], pair_j[worst], WORST_PAIR, -1)
+    stats[S_ITERATIONS] += n_iter
     stats[S_CONTACTS] += c
 
 
