@@ -6,11 +6,13 @@ A_geo = A_P V_P^T and X_O = X_G - A_geo x_c, with V_P the shape's principal axes
 centroid offset.
 """
 
+import numba
+
 from polysq_cli.kernels._jit import jit
 from polysq_cli.kernels.quat import quat_to_rot, rot_apply, rot_mul_t
 
 
-@jit
+@jit(parallel=True)
 def geometric_pose(pos, quat, shape_id, centroid, q_principal, origin, rot):
     """Write the geometric origin and shape-frame rotation of each particle.
 
@@ -23,8 +25,10 @@ def geometric_pose(pos, quat, shape_id, centroid, q_principal, origin, rot):
     q_principal : (S, 4) float64, quaternion of V_P (principal -> shape frame).
     origin : (N, 3) float64, written: geometric origins X_O, m.
     rot : (N, 9) float64, written: row-major shape-frame -> world rotations A_geo.
+
+    Parallel over particles (each writes its own rows: the same values on any thread count).
     """
-    for k in range(pos.shape[0]):
+    for k in numba.prange(pos.shape[0]):
         s = shape_id[k]
         AP = quat_to_rot(quat[k, 0], quat[k, 1], quat[k, 2], quat[k, 3])
         VP = quat_to_rot(q_principal[s, 0], q_principal[s, 1], q_principal[s, 2],
