@@ -33,6 +33,8 @@ Statistics of the last step and sums over the call go to ``stats`` (int64, ``S_*
 ``fstats`` (float64, ``F_*``).
 """
 
+import numba
+
 from polysq_cli.kernels._jit import jit
 from polysq_cli.kernels.broadphase import needs_rebuild
 from polysq_cli.kernels.constants import ELLIPSOID, POLYSQ, SPHERE, SQ, ST_SEPARATED
@@ -73,6 +75,10 @@ N_FSTATS = 1
 WORST_PAIR = 0
 WORST_PLANE = 1
 WORST_MESH = 2
+
+# Fixed parts of the particle-pair force reduction (_reduce_pairs_split): two, for the machine's
+# two cores; the parts, not the threads, fix the order of the sums.
+REDUCE_PARTS = 2
 
 # History key of a mesh feature: kind (face, edge, vertex) above the feature index.
 FEATURE_STRIDE = 1 << 40
@@ -135,16 +141,16 @@ def _mesh_geometry(part, shp, pose, mesh, mbuf, tol, max_iter):
 
 
 @jit
-def _reduce_pairs(pair_i, pair_j, touch, iters, overlap, r_eq, force, torque_i, torque_j,
-                  force_total, torque_total):
-    """One serial pass after the law: ``reduce_forces`` over the touching rows in ascending
-    order, the number of contacts, the Newton iterations and the largest overlap ratio.
-    Returns (contacts, iterations, largest ratio, its row or -1)."""
+def _reduce_pairs(k0, k1, pair_i, pair_j, touch, iters, overlap, r_eq, force, torque_i,
+                  torque_j, force_total, torque_total):
+    """Rows k0 .. k1 - 1 after the law: ``reduce_forces`` over the touching ones in ascending
+    order into force_total / torque_total, the number of contacts, the Newton iterations and
+    the largest overlap ratio. Returns (contacts, iterations, largest ratio, its row or -1)."""
     n_iter = 0
     c = 0
     best = -1.0
     worst = -1
-    for k in range(pair_i.shape[0]):
+    for k in range(k0, k1):
         n_iter += iters[k]
         if not touch[k]:
             continue
@@ -157,16 +163,64 @@ def _reduce_pairs(pair_i, pair_j, touch, iters, overlap, r_eq, force, torque_i, 
     return c, n_iter, best, worst
 
 
+@jit(parallel=True)
+def _reduce_pairs_split(pair_i, pair_j, touch, iters, overlap, r_eq, force, torque_i, torque_j,
+                        force_total, torque_total, spare_force, spare_torque, part_stats):
+    """``_reduce_pairs`` in REDUCE_PARTS fixed parts of the rows, in parallel: the first part
+    adds into force_total / torque_total, each other into its own spare buffer, which are
+    then added in part order. The order of every sum is fixed by the parts, not by the
+    threads, so the result is the same on any number of threads (not bit for bit the serial
+    loop's). part_stats (REDUCE_PARTS, 4) gets each part's counters; returns the combined
+    (contacts, iterations, largest ratio, its row or -1; the first row on ties)."""
+    m = pair_i.shape[0]
+    n = force_total.shape[0]
+    for q in numba.prange(REDUCE_PARTS):
+        k0 = q * m // REDUCE_PARTS
+        k1 = (q + 1) * m // REDUCE_PARTS
+        if q == 0:
+            c, it, best, worst = _reduce_pairs(k0, k1, pair_i, pair_j, touch, iters, overlap,
+                                               r_eq, force, torque_i, torque_j, force_total,
+                                               torque_total)
+        else:
+            f = spare_force[q - 1]
+            t = spare_torque[q - 1]
+            f[:n, :] = 0.0
+            t[:n, :] = 0.0
+            c, it, best, worst = _reduce_pairs(k0, k1, pair_i, pair_j, touch, iters, overlap,
+                                               r_eq, force, torque_i, torque_j, f, t)
+        part_stats[q, 0] = c
+        part_stats[q, 1] = it
+        part_stats[q, 2] = best
+        part_stats[q, 3] = worst
+    for p in numba.prange(n):
+        for q in range(REDUCE_PARTS - 1):
+            for d in range(3):
+                force_total[p, d] += spare_force[q, p, d]
+                torque_total[p, d] += spare_torque[q, p, d]
+    c = 0
+    n_iter = 0
+    best = -1.0
+    worst = -1
+    for q in range(REDUCE_PARTS):
+        c += int(part_stats[q, 0])
+        n_iter += int(part_stats[q, 1])
+        if part_stats[q, 2] > best:
+            best = part_stats[q, 2]
+            worst = int(part_stats[q, 3])
+    return c, n_iter, best, worst
+
+
 @jit(refcounted=True)
 def _pairs(part, shp, pose, pairs, pscr, pair_params, tol, max_iter, dt, stats, fstats):
-    """Particle-particle contacts: geometry per pair class, law, serial reduction (with the
-    counters of the evaluation)."""
+    """Particle-particle contacts: geometry per pair class, law, reduction in fixed parts (with
+    the counters of the evaluation)."""
     pos, vel, quat, angmom, force_total, torque_total, omega, mass, inertia, r_eq, material_id, \
         shape_id, active = part
     origin, rot = pose
     semi_axes, blockiness, r_bound = shp[1], shp[2], shp[3]
     pair_i, pair_j, hist, class_rows, class_start, law_rows = pairs
-    touch, overlap, normal, point, status, iters, force, torque_i, torque_j = pscr
+    touch, overlap, normal, point, status, iters, force, torque_i, torque_j, spare_force, \
+        spare_torque, part_stats = pscr
     m = pair_i.shape[0]
     if class_rows.shape[0] < m:
         # Rows of removed particles are not evaluated: they must not count as touching.
@@ -196,8 +250,10 @@ def _pairs(part, shp, pose, pairs, pscr, pair_params, tol, max_iter, dt, stats, 
                                           pos, vel, omega, quat, mass, inertia, r_eq,
                                           material_id, pair_params, hist, dt, force, torque_i,
                                           torque_j)
-    c, n_iter, best, worst = _reduce_pairs(pair_i, pair_j, touch, iters, overlap, r_eq, force,
-                                           torque_i, torque_j, force_total, torque_total)
+    c, n_iter, best, worst = _reduce_pairs_split(pair_i, pair_j, touch, iters, overlap, r_eq,
+                                                 force, torque_i, torque_j, force_total,
+                                                 torque_total, spare_force, spare_torque,
+                                                 part_stats)
     if worst >= 0:
         _note(stats, fstats, best, pair_i[worst], pair_j[worst], WORST_PAIR, -1)
     stats[S_ITERATIONS] += n_iter
