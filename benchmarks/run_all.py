@@ -6,7 +6,7 @@ to benchmarks/RESULTS.md, with the command, the date, the commit and the machine
 
 Profiles (wall times on the 2-core machine):
 
-* ``quick`` (about 5 min): every benchmark in a reduced form, a smoke test of the suite;
+* ``quick`` (about 1 min): most benchmarks in a reduced form, a smoke test of the suite;
 * ``standard`` (about 1 h): the figures issue 7 asks for (contact kernels, settled beds of the
   five shape classes on 1 and 2 threads, cost against particle count, start-up, mass
   properties, broad phase, mesh contacts, guard cost, Newton tolerance, hemisphere impact, the
@@ -136,7 +136,10 @@ def machine() -> str:
         load = "load average unknown"
     import numba
 
-    layer = os.environ.get("NUMBA_THREADING_LAYER", "default")
+    import polysq_cli  # noqa: F401 - sets numba's threading-layer priority as every run has it
+
+    layer = os.environ.get("NUMBA_THREADING_LAYER") or \
+        "priority " + os.environ.get("NUMBA_THREADING_LAYER_PRIORITY", "numba's default")
     return (f"{model}, {os.cpu_count()} logical cores{mem}; Python "
             f"{platform.python_version()}, numba {numba.__version__} (threading layer "
             f"{layer}); {load} at the start")
