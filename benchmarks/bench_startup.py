@@ -35,10 +35,10 @@ p = scene.particles
 box = case.geometry.container
 side = max(1, int(round(p.n ** (1.0 / 3.0))) + 1)
 gap = min(box.length, box.width) / (side + 1)
-k = np.arange(p.n)
 for i in range(p.n):
-    centre = ((k[i] % side - 0.5 * (side - 1)) * gap, (k[i] // side % side - 0.5 * (side - 1)) * gap,
-              0.3 * box.height + (k[i] // side ** 2) * gap)
+    ix, iy, iz = i % side, i // side % side, i // side ** 2
+    centre = ((ix - 0.5 * (side - 1)) * gap, (iy - 0.5 * (side - 1)) * gap,
+              0.3 * box.height + iz * gap)
     scene.place(i, centre, (1.0, 0.0, 0.0, 0.0))
 p.status[:] = ACTIVE
 t2 = time.perf_counter()
