@@ -4,25 +4,14 @@ The real profiles time the machine for minutes to hours; these tests give ``main
 tiny stand-in scripts instead, and check that every benchmark of the real profiles exists and
 accepts its arguments (``--help`` parses them without running)."""
 
-import importlib.util
 import subprocess
 import sys
-from pathlib import Path
 
 import pytest
 
-_PATH = Path(__file__).resolve().parents[2] / "benchmarks" / "run_all.py"
+from tests.benchmarks._load import load_benchmark
 
-
-def _load():
-    spec = importlib.util.spec_from_file_location("run_all", _PATH)
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module  # dataclasses look their module up
-    spec.loader.exec_module(module)
-    return module
-
-
-ra = _load()
+ra = load_benchmark("run_all")
 
 
 def fake_profiles(tmp_path):

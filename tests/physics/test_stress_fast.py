@@ -7,26 +7,15 @@ shape classes. One numba thread (these scenes are tiny; on a shared machine a pa
 waits for its slowest thread).
 """
 
-import importlib.util
-import sys
-from pathlib import Path
-
 import numba
 import numpy as np
 import pytest
 
-_PATH = Path(__file__).resolve().parents[2] / "benchmarks" / "bench_stress.py"
+from polysq_cli.config.schema import Guard
+from polysq_cli.pipeline.stages import every
+from tests.benchmarks._load import load_benchmark
 
-
-def _load():
-    spec = importlib.util.spec_from_file_location("bench_stress", _PATH)
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module  # dataclasses look their module up
-    spec.loader.exec_module(module)
-    return module
-
-
-bs = _load()
+bs = load_benchmark("bench_stress")
 
 
 @pytest.fixture(autouse=True, scope="module")
@@ -109,8 +98,8 @@ def test_a_bed_past_the_rayleigh_step_stops_at_the_first_check(ratio):
     row = bs.run_bed("dt", "cube x27", ["cube"], 27, ratio, False, 0.01)
     assert row.outcome == "guarded stop", (row.outcome, row.reason)
     assert row.reason.split(" at step")[0] == "time step"
-    assert row.steps == bs.make_guard(bs.bed(["cube"], 27, ratio, bs.DISSIPATIVE).scene,
-                                      "dt").period
+    # The first check: one guard period (check_interval) into the run.
+    assert row.steps == every(Guard().check_interval, ratio * bs.rayleigh_step())
 
 
 @pytest.mark.parametrize("ratio", [3.0, 6.0])
