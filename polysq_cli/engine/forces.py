@@ -25,9 +25,8 @@ from polysq_cli.kernels.constants import N_HIST
 from polysq_cli.kernels.geom_mesh import (N_FACE_VALUES, N_SLOT_VALUES, N_SLOTS, _topology,
                                           candidate_lists)
 from polysq_cli.kernels.history import carry_history
-from polysq_cli.kernels.stepper import (F_MAX_RATIO, N_FSTATS, N_STATS, REDUCE_PARTS, RUN_DONE,
-                                        RUN_GROW_MESH, RUN_GROW_PLANES, RUN_OVERLAP, RUN_REBUILD,
-                                        S_CONTACTS,
+from polysq_cli.kernels.stepper import (F_MAX_RATIO, N_FSTATS, N_STATS, RUN_DONE, RUN_GROW_MESH,
+                                        RUN_GROW_PLANES, RUN_OVERLAP, RUN_REBUILD, S_CONTACTS,
                                         S_FAILURES, S_ITERATIONS, S_SLIDING, S_STEPS,
                                         S_SUM_FAILURES, S_SUM_ITERATIONS, S_WALL_CONTACTS,
                                         S_WORST_I, S_WORST_J, S_WORST_KIND, S_WORST_WALL,
@@ -98,15 +97,6 @@ def _rebuild(scene: Scene, active: np.ndarray) -> None:
     c.origin_at_build = origin.copy()
     c.active_at_build = active.copy()
     c.rebuilds += 1
-
-
-def _spare(scene: Scene, name: str, n: int) -> np.ndarray:
-    """(REDUCE_PARTS - 1, >= n, 3) work buffers of the pair reduction's other parts."""
-    buf = scene.scratch.get(name)
-    if buf is None or buf.shape[1] < n:
-        buf = np.zeros((REDUCE_PARTS - 1, n, 3))
-        scene.scratch[name] = buf
-    return buf
 
 
 def _class_rows(scene: Scene, active: np.ndarray, all_active: bool):
@@ -225,8 +215,8 @@ class _Run:
                      _work(s, "status", (m,), np.int64), _work(s, "iters", (m,), np.int64),
                      _work(s, "force", (m, 3)), _work(s, "torque_i", (m, 3)),
                      _work(s, "torque_j", (m, 3)),
-                     _spare(s, "reduce_spare_force", n), _spare(s, "reduce_spare_torque", n),
-                     np.zeros((REDUCE_PARTS, 4)))
+                     _work(s, "reduce_spare_force", (n, 3)),
+                     _work(s, "reduce_spare_torque", (n, 3)), _work(s, "reduce_part_stats", (2, 4)))
         self.mesh = _mesh_tuple(s) if self.has_mesh else _no_mesh()
         self._mesh_buffers()
 

@@ -76,10 +76,6 @@ WORST_PAIR = 0
 WORST_PLANE = 1
 WORST_MESH = 2
 
-# Fixed parts of the particle-pair force reduction (_reduce_pairs_split): two, for the machine's
-# two cores; the parts, not the threads, fix the order of the sums.
-REDUCE_PARTS = 2
-
 # History key of a mesh feature: kind (face, edge, vertex) above the feature index.
 FEATURE_STRIDE = 1 << 40
 
@@ -166,54 +162,47 @@ def _reduce_pairs(k0, k1, pair_i, pair_j, touch, iters, overlap, r_eq, force, to
 @jit(parallel=True)
 def _reduce_pairs_split(pair_i, pair_j, touch, iters, overlap, r_eq, force, torque_i, torque_j,
                         force_total, torque_total, spare_force, spare_torque, part_stats):
-    """``_reduce_pairs`` in REDUCE_PARTS fixed parts of the rows, in parallel: the first part
-    adds into force_total / torque_total, each other into its own spare buffer, which are
-    then added in part order. The order of every sum is fixed by the parts, not by the
-    threads, so the result is the same on any number of threads (not bit for bit the serial
-    loop's). part_stats (REDUCE_PARTS, 4) gets each part's counters; returns the combined
-    (contacts, iterations, largest ratio, its row or -1; the first row on ties)."""
+    """``_reduce_pairs`` over the two halves of the rows in parallel: the first adds into
+    force_total / torque_total, the second into spare_force / spare_torque (>= N rows), which
+    are then added to the totals. The halves, not the threads, fix the order of every sum, so
+    the result is the same on any number of threads (not bit for bit the serial loop's).
+    part_stats (2, 4) gets each half's counters; returns the combined (contacts, iterations,
+    largest ratio, its row or -1; the first row on ties)."""
     m = pair_i.shape[0]
     n = force_total.shape[0]
-    for q in numba.prange(REDUCE_PARTS):
-        k0 = q * m // REDUCE_PARTS
-        k1 = (q + 1) * m // REDUCE_PARTS
+    half = m // 2
+    for q in numba.prange(2):
         if q == 0:
-            c, it, best, worst = _reduce_pairs(k0, k1, pair_i, pair_j, touch, iters, overlap,
+            c, it, best, worst = _reduce_pairs(0, half, pair_i, pair_j, touch, iters, overlap,
                                                r_eq, force, torque_i, torque_j, force_total,
                                                torque_total)
         else:
-            f = spare_force[q - 1]
-            t = spare_torque[q - 1]
-            f[:n, :] = 0.0
-            t[:n, :] = 0.0
-            c, it, best, worst = _reduce_pairs(k0, k1, pair_i, pair_j, touch, iters, overlap,
-                                               r_eq, force, torque_i, torque_j, f, t)
+            spare_force[:n, :] = 0.0
+            spare_torque[:n, :] = 0.0
+            c, it, best, worst = _reduce_pairs(half, m, pair_i, pair_j, touch, iters, overlap,
+                                               r_eq, force, torque_i, torque_j, spare_force,
+                                               spare_torque)
         part_stats[q, 0] = c
         part_stats[q, 1] = it
         part_stats[q, 2] = best
         part_stats[q, 3] = worst
     for p in numba.prange(n):
-        for q in range(REDUCE_PARTS - 1):
-            for d in range(3):
-                force_total[p, d] += spare_force[q, p, d]
-                torque_total[p, d] += spare_torque[q, p, d]
-    c = 0
-    n_iter = 0
-    best = -1.0
-    worst = -1
-    for q in range(REDUCE_PARTS):
-        c += int(part_stats[q, 0])
-        n_iter += int(part_stats[q, 1])
-        if part_stats[q, 2] > best:
-            best = part_stats[q, 2]
-            worst = int(part_stats[q, 3])
-    return c, n_iter, best, worst
+        for d in range(3):
+            force_total[p, d] += spare_force[p, d]
+            torque_total[p, d] += spare_torque[p, d]
+    worst = int(part_stats[0, 3])
+    best = part_stats[0, 2]
+    if part_stats[1, 2] > best:
+        best = part_stats[1, 2]
+        worst = int(part_stats[1, 3])
+    return (int(part_stats[0, 0] + part_stats[1, 0]), int(part_stats[0, 1] + part_stats[1, 1]),
+            best, worst)
 
 
 @jit(refcounted=True)
 def _pairs(part, shp, pose, pairs, pscr, pair_params, tol, max_iter, dt, stats, fstats):
-    """Particle-particle contacts: geometry per pair class, law, reduction in fixed parts (with
-    the counters of the evaluation)."""
+    """Particle-particle contacts: geometry per pair class, law, reduction in two fixed halves
+    (with the counters of the evaluation)."""
     pos, vel, quat, angmom, force_total, torque_total, omega, mass, inertia, r_eq, material_id, \
         shape_id, active = part
     origin, rot = pose
