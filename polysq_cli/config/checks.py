@@ -153,10 +153,11 @@ def check_case(case: Case) -> tuple[list[Problem], list[Problem]]:
                                     f"is {ts.dt / dt_r:.2g} x the Rayleigh step {dt_r:.3g} s; "
                                     f"{stop} (try <= {0.2 * dt_r:.2g} s)"))
         t_c = derive.case_contact_duration(case)
-        if t_c / dt < 20.0:
+        steps = derive.RESOLVED_CONTACT_STEPS
+        if t_c / dt < steps:
             warnings.append(Problem(where, value,
                                     f"resolves the shortest Hertz contact ({t_c:.3g} s at the "
                                     f"fall speed from the container height) with only "
-                                    f"{t_c / dt:.0f} steps; use at least 20 (dt <= "
-                                    f"{t_c / 20:.2g} s)"))
+                                    f"{t_c / dt:.0f} steps; use at least {steps} (dt <= "
+                                    f"{t_c / steps:.2g} s)"))
     return errors, warnings

@@ -76,6 +76,11 @@ def resolved_time_step(case: Case) -> float:
     return ts.dt if ts.dt is not None else ts.rayleigh_fraction * case_rayleigh_time_step(case)
 
 
+# Time steps per Hertz contact that resolve it (the pre-run check asks for them, the guard's
+# contact-resolution stop advises them).
+RESOLVED_CONTACT_STEPS = 20
+
+
 def contact_duration(m_eff: float, r_eff: float, e_star: float, speed: float) -> float:
     """Hertz contact duration t_c = 2.8683 (m*^2 / (R* E*^2 v))^(1/5) (PHYSICS.md §6)."""
     return 2.8683 * (m_eff**2 / (r_eff * e_star**2 * speed)) ** 0.2

@@ -41,7 +41,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from polysq_cli.config.derive import contact_duration
+from polysq_cli.config.derive import RESOLVED_CONTACT_STEPS, contact_duration
 from polysq_cli.kernels.guard import (GUARD_ESCAPED, GUARD_NOT_FINITE, GUARD_TOO_FAST,
                                       scan_energy, scan_state)
 from polysq_cli.kernels.law_params import P_ESTAR
@@ -185,7 +185,8 @@ class StateGuard:
                        f"particle {k} moves at {speed:.3g} m/s, where a Hertz contact lasts "
                        f"{t_c:.3g} s = {steps:.3g} steps (guard.min_contact_steps = "
                        f"{self.min_contact_steps:g}): the time step cannot resolve the "
-                       f"collisions (dt <= {t_c / 20.0:.2g} s gives 20 steps)", [k],
+                       f"collisions (dt <= {t_c / RESOLVED_CONTACT_STEPS:.2g} s gives "
+                       f"{RESOLVED_CONTACT_STEPS} steps)", [k],
                        speed=speed, contact_steps=steps)
 
     def _check_energy(self, scene, active) -> None:
