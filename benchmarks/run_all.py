@@ -31,7 +31,6 @@ import platform
 import shlex
 import subprocess
 import sys
-import tempfile
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -177,20 +176,14 @@ def section(command: str, profile: str, started: dt.datetime, ended: dt.datetime
 
 
 def append_atomically(path: Path, text: str) -> None:
-    """Add ``text`` at the end of ``path`` by writing a new file and renaming it over the old
-    one: a reader sees the old file or the new one, never a part."""
+    """Add ``text`` at the end of ``path`` by writing the whole file anew and renaming it over
+    the old one (``io.durable.write_atomic``): a reader sees the old file or the new one."""
+    from polysq_cli.io.durable import write_atomic
+
     old = path.read_text() if path.exists() else ""
     sep = "" if not old or old.endswith("\n\n") else ("\n" if old.endswith("\n") else "\n\n")
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as f:
-            f.write(old + sep + text.rstrip("\n") + "\n")
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    mode = path.stat().st_mode & 0o777 if path.exists() else 0o644
+    write_atomic(path, old + sep + text.rstrip("\n") + "\n", mode=mode)
 
 
 def main(argv: list[str] | None = None, profiles: dict | None = None) -> int:
