@@ -3,7 +3,8 @@ integrator (issue 8, part 5).
 
 * Contact symmetry: swapping bodies i and j (random poly-superquadrics, superquadrics,
   ellipsoids and spheres in random poses) gives the same overlap and contact point and the
-  opposite normal; the two orders agree on whether the bodies touch at all.
+  opposite normal; the two orders agree on whether the bodies touch at all. Pairs are drawn up
+  to the guard's overlap stop, and separately from there to overlaps above 1 d_eq.
 * Invariance: a common rigid motion of both bodies keeps the overlap, rotates the normal and
   moves the contact point with the bodies.
 * Hertz-Mindlin (``kernels.law_hertz_mindlin.hertz_mindlin``): Newton's third law (swapping the
@@ -26,11 +27,13 @@ from hypothesis import HealthCheck, Phase, assume, given, settings
 from hypothesis import strategies as st
 
 from polysq_cli.api import Shape, contact
+from polysq_cli.config.schema import Guard
 from polysq_cli.engine.scene import MaterialSpec, Scene
 from polysq_cli.engine.step import advance, prime
 from polysq_cli.kernels.constants import ELLIPSOID, POLYSQ, SPHERE, SQ
 from polysq_cli.kernels.law_hertz_mindlin import hertz_mindlin
 from polysq_cli.kernels.quat import quat_mul, quat_to_rot
+from polysq_cli.kernels.shapefn import polysq_support
 
 SETTINGS = dict(derandomize=True, deadline=None,
                 suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much])
@@ -81,23 +84,44 @@ def shapes(draw):
     return Shape.superquadric(r, r, r)
 
 
-@st.composite
-def pairs(draw):
-    """Two bodies and poses; the distance of their origins runs from a sure overlap (less than
-    the sum of their smallest semi-axes: each body holds the ball of its smallest semi-axis)
-    up to bounding spheres just touching (apart or barely touching)."""
-    a, b = draw(shapes()), draw(shapes())
-    u = draw(unit_vectors())
-    near = 0.3 * (a.semi_axes.min() + b.semi_axes.min())
-    far = a.bounding_radius + b.bounding_radius
-    frac = draw(st.one_of(st.floats(0.0, 0.9), st.floats(0.0, 1.0)))
-    dist = near + frac * (far - near)
-    oi = np.array(draw(st.tuples(*[st.floats(-2e-3, 2e-3)] * 3)))
-    return a, oi, draw(quaternions()), b, oi + dist * u, draw(quaternions())
-
-
 def rotation(q) -> np.ndarray:
     return np.array(quat_to_rot(*q)).reshape(3, 3)
+
+
+def reach(shape: Shape, q: np.ndarray, u: np.ndarray) -> float:
+    """Support value h(u) = max over the body of u . (x - O), for a body in orientation q."""
+    local = rotation(q).T @ u
+    return float(local @ np.array(polysq_support(*local, shape.semi_axes, shape.n1, shape.n2)))
+
+
+# The guard's default overlap stop (config.schema.Guard.max_overlap), a fraction of the smaller
+# body's d_eq: no run gets deeper than this without a guarded stop.
+GUARD_OVERLAP = Guard().max_overlap
+
+
+@st.composite
+def pairs(draw, deepest: float = GUARD_OVERLAP, beyond: bool = False):
+    """Two bodies and poses along a random direction u from i to j, placed by their overlap
+    along u, h_i(u) + h_j(-u) - |O_j - O_i| (an upper bound of the penetration depth): from
+    ``deepest`` x the smaller d_eq up to bounding spheres just touching (apart or barely
+    touching). ``beyond``: overlaps along u from ``deepest`` d_eq up to the sum of the smallest
+    semi-axes (origins at least 5 % of that sum apart), deeper than any run reaches."""
+    a, b = draw(shapes()), draw(shapes())
+    u = draw(unit_vectors())
+    qa, qb = draw(quaternions()), draw(quaternions())
+    span = reach(a, qa, u) + reach(b, qb, -u)
+    limit = deepest * min(a.d_eq, b.d_eq)
+    if beyond:
+        smallest = a.semi_axes.min() + b.semi_axes.min()
+        near = max(span - smallest, 0.05 * smallest)  # coincident sphere centres: no normal
+        far = span - limit
+    else:
+        near = span - limit
+        far = a.bounding_radius + b.bounding_radius
+    frac = draw(st.one_of(st.floats(0.0, 0.2), st.floats(0.0, 1.0)))
+    dist = near + frac * (far - near)
+    oi = np.array(draw(st.tuples(*[st.floats(-2e-3, 2e-3)] * 3)))
+    return a, oi, qa, b, oi + dist * u, qb
 
 
 def size(a: Shape, b: Shape) -> float:
@@ -105,9 +129,7 @@ def size(a: Shape, b: Shape) -> float:
 
 
 # -- contact geometry ---------------------------------------------------------------------------
-@settings(max_examples=120, **SETTINGS)
-@given(pairs())
-def test_swapping_the_bodies_flips_the_normal_and_keeps_overlap_and_point(pair):
+def assert_swap_symmetric(pair, point_tol=1e-9):
     a, oa, qa, b, ob, qb = pair
     ij = contact(a, oa, qa, b, ob, qb)
     ji = contact(b, ob, qb, a, oa, qa)
@@ -119,8 +141,24 @@ def test_swapping_the_bodies_flips_the_normal_and_keeps_overlap_and_point(pair):
     assert ij.overlap > 0.0
     assert abs(ij.overlap - ji.overlap) <= 1e-9 * L
     assert np.allclose(ij.normal, -ji.normal, rtol=0.0, atol=1e-9)
-    assert np.allclose(ij.point, ji.point, rtol=0.0, atol=1e-9 * L)
+    assert np.allclose(ij.point, ji.point, rtol=0.0, atol=point_tol * L)
     assert abs(np.linalg.norm(ij.normal) - 1.0) < 1e-12
+
+
+@settings(max_examples=120, **SETTINGS)
+@given(pairs())
+def test_swapping_the_bodies_flips_the_normal_and_keeps_overlap_and_point(pair):
+    assert_swap_symmetric(pair)
+
+
+@settings(max_examples=120, **SETTINGS)
+@given(pairs(beyond=True))
+def test_overlaps_beyond_the_guard_still_solve_symmetrically(pair):
+    """Overlaps the guard would have stopped (0.1 d_eq up to the sum of the smallest semi-axes,
+    above 1 d_eq for some pairs) converge too, with the same symmetry. The midway point is
+    fixed by the Newton residual (1e-12), not by the overlap: at an overlap of 1 d_eq it leaves
+    the two orders' points up to 2e-9 L apart (1e-14 brings them within 3e-12 L)."""
+    assert_swap_symmetric(pair, point_tol=1e-8)
 
 
 @settings(max_examples=120, **SETTINGS)
