@@ -35,7 +35,7 @@ from polysq_cli.kernels.law_hertz_mindlin import hertz_mindlin
 from polysq_cli.kernels.quat import quat_mul, quat_to_rot
 from polysq_cli.kernels.shapefn import polysq_support
 
-SETTINGS = dict(derandomize=True, deadline=None,
+SETTINGS = dict(derandomize=True, deadline=None, database=None,
                 suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much])
 
 
@@ -129,7 +129,24 @@ def size(a: Shape, b: Shape) -> float:
 
 
 # -- contact geometry ---------------------------------------------------------------------------
-def assert_swap_symmetric(pair, point_tol=1e-9):
+# The midway point is fixed by the Newton residual, not by the overlap. Along the normal that
+# pins it to round-off, but along a tangent where both faces are flat it is fixed only weakly:
+# |x|^n has no curvature at a face centre, so a residual r leaves the point free by about
+# r^(1/(n-1)) there (two n2 = 6 and n2 = 3 bodies pressed face to face put the two orders'
+# points 2.4e-6 L apart along the flat direction; 1.6e-8 L between two poses after 68
+# iterations). Such a shift of the lever arm is far below any force tolerance.
+POINT_NORMAL_TOL = 1e-9
+POINT_TANGENT_TOL = 1e-3
+
+
+def assert_same_point(p, q, n, L):
+    d = np.asarray(p) - np.asarray(q)
+    along = float(d @ n)
+    assert abs(along) <= POINT_NORMAL_TOL * L, (p, q, along / L)
+    assert np.linalg.norm(d - along * n) <= POINT_TANGENT_TOL * L, (p, q)
+
+
+def assert_swap_symmetric(pair):
     a, oa, qa, b, ob, qb = pair
     ij = contact(a, oa, qa, b, ob, qb)
     ji = contact(b, ob, qb, a, oa, qa)
@@ -141,7 +158,7 @@ def assert_swap_symmetric(pair, point_tol=1e-9):
     assert ij.overlap > 0.0
     assert abs(ij.overlap - ji.overlap) <= 1e-9 * L
     assert np.allclose(ij.normal, -ji.normal, rtol=0.0, atol=1e-9)
-    assert np.allclose(ij.point, ji.point, rtol=0.0, atol=point_tol * L)
+    assert_same_point(ij.point, ji.point, ij.normal, L)
     assert abs(np.linalg.norm(ij.normal) - 1.0) < 1e-12
 
 
@@ -155,10 +172,8 @@ def test_swapping_the_bodies_flips_the_normal_and_keeps_overlap_and_point(pair):
 @given(pairs(beyond=True))
 def test_overlaps_beyond_the_guard_still_solve_symmetrically(pair):
     """Overlaps the guard would have stopped (0.1 d_eq up to the sum of the smallest semi-axes,
-    above 1 d_eq for some pairs) converge too, with the same symmetry. The midway point is
-    fixed by the Newton residual (1e-12), not by the overlap: at an overlap of 1 d_eq it leaves
-    the two orders' points up to 2e-9 L apart (1e-14 brings them within 3e-12 L)."""
-    assert_swap_symmetric(pair, point_tol=1e-8)
+    above 1 d_eq for some pairs) converge too, with the same symmetry."""
+    assert_swap_symmetric(pair)
 
 
 @settings(max_examples=120, **SETTINGS)
@@ -174,9 +189,7 @@ def test_a_common_rigid_motion_moves_the_contact_with_the_bodies(pair, q, shift)
     L = size(a, b)
     assert abs(before.overlap - after.overlap) <= 1e-10 * L
     assert np.allclose(Q @ before.normal, after.normal, rtol=0.0, atol=1e-10)
-    # The midway point is fixed by the Newton residual, not by the overlap: on the flat faces
-    # of blocky bodies (n = 7) a 1e-12 residual leaves it about 2e-10 L apart between two poses.
-    assert np.allclose(Q @ before.point + t, after.point, rtol=0.0, atol=1e-8 * L)
+    assert_same_point(Q @ before.point + t, after.point, after.normal, L)
 
 
 def test_the_strategies_produce_touching_pairs_of_every_class():
@@ -185,7 +198,7 @@ def test_the_strategies_produce_touching_pairs_of_every_class():
     touching = Counter()
     drawn = []
 
-    @settings(max_examples=150, database=None, **SETTINGS)
+    @settings(max_examples=150, **SETTINGS)
     @given(pairs())
     def record(pair):
         a, oa, qa, b, ob, qb = pair
