@@ -35,7 +35,8 @@ def solve(scene, hist, tol):
     for klass in np.unique(c.pair_class):
         rows = np.flatnonzero(c.pair_class == klass)
         PAIR_GEOMETRY[int(klass)](rows, c.pair_i, c.pair_j, scene.origin, scene.rot, p.shape_id,
-                                  sh.semi_axes, sh.blockiness, sh.r_bound, h, tol,
+                                  sh.semi_axes, sh.blockiness, sh.r_bound,
+                                  np.full(p.n, np.nan), h, tol,
                                   scene.newton_max_iter, out["touch"], out["overlap"],
                                   out["normal"], out["point"], out["status"], out["iters"])
     out["seconds"] = time.perf_counter() - t

@@ -21,7 +21,7 @@ from polysq_cli.engine.cached import CacheLoaded, refresh_kernel_cache
 from polysq_cli.engine.dispatch import pair_class
 from polysq_cli.engine.scene import Scene
 from polysq_cli.kernels.broadphase import build_pairs
-from polysq_cli.kernels.constants import N_HIST
+from polysq_cli.kernels.constants import N_HIST, SPHERE
 from polysq_cli.kernels.geom_mesh import (N_FACE_VALUES, N_SLOT_VALUES, N_SLOTS, _topology,
                                           candidate_lists)
 from polysq_cli.kernels.history import carry_history
@@ -97,6 +97,23 @@ def _rebuild(scene: Scene, active: np.ndarray) -> None:
     c.origin_at_build = origin.copy()
     c.active_at_build = active.copy()
     c.rebuilds += 1
+
+
+def _paths(scene: Scene) -> tuple:
+    """(path (N,), path_origin (N, 3), path_rot (N, 9)) of the separation certificates
+    (kernels.pose.pose_path), kept on the contact state: empty when every particle is a sphere
+    (no Newton-class pair exists), NaN where never tracked."""
+    c = scene.contacts
+    n = scene.particles.n
+    shape_class = scene.shapes.shape_class[scene.particles.shape_id]
+    if not (shape_class != SPHERE).any():
+        c.path = c.path_origin = c.path_rot = None
+        return np.zeros(0), np.zeros((0, 3)), np.zeros((0, 9))
+    if c.path is None or c.path.shape[0] != n:
+        c.path = np.full(n, np.nan)
+        c.path_origin = np.full((n, 3), np.nan)
+        c.path_rot = np.full((n, 9), np.nan)
+    return c.path, c.path_origin, c.path_rot
 
 
 def _class_rows(scene: Scene, active: np.ndarray, all_active: bool):
@@ -209,7 +226,7 @@ class _Run:
         else:
             self.build = (c.origin_at_build, np.ascontiguousarray(c.active_at_build, np.bool_))
         rows, start, law_rows = _class_rows(s, self.active, self.all_active)
-        self.pairs = (c.pair_i, c.pair_j, c.hist, rows, start, law_rows)
+        self.pairs = (c.pair_i, c.pair_j, c.hist, rows, start, law_rows) + _paths(s)
         self.pscr = (_work(s, "touch", (m,), np.bool_), _work(s, "overlap", (m,)),
                      _work(s, "normal", (m, 3)), _work(s, "point", (m, 3)),
                      _work(s, "status", (m,), np.int64), _work(s, "iters", (m,), np.int64),

@@ -112,6 +112,11 @@ class ContactState:
     hist: np.ndarray = field(default_factory=lambda: np.zeros((0, N_HIST)))
     origin_at_build: np.ndarray | None = None
     active_at_build: np.ndarray | None = None
+    # Summed pose distances (N,) and the pose at the last sum, (N, 3) and (N, 9), for the
+    # separation certificates (kernels.pose.pose_path); None when every particle is a sphere.
+    path: np.ndarray | None = None
+    path_origin: np.ndarray | None = None
+    path_rot: np.ndarray | None = None
     wall_p: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
     wall_w: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
     wall_hist: np.ndarray = field(default_factory=lambda: np.zeros((0, N_HIST)))

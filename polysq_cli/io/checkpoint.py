@@ -49,14 +49,18 @@ from polysq_cli.io.durable import fsync_dir, fsync_file, temporary_name
 from polysq_cli.engine.scene import ContactState, Planes, Scene
 
 FORMAT = "polysq-checkpoint"
-FORMAT_VERSION = 2  # 2: contact histories have N_HIST = 12 columns (rolling spring)
+# 2: contact histories have N_HIST = 12 columns (rolling spring); 3: 13 columns (separation
+# certificate) and the particles' paths (path, path_origin, path_rot).
+FORMAT_VERSION = 3
 #: File name of a stage's checkpoint (DESIGN.md §5 run layout).
 CHECKPOINT_NAME = "checkpoint.h5"
 PREV_SUFFIX = ".prev"
 
 # Contact arrays whose first axis is the particle count; the rest have a free first axis.
 _PER_PARTICLE_CONTACTS = {"origin_at_build": ((3,), np.float64),
-                          "active_at_build": ((), np.bool_)}
+                          "active_at_build": ((), np.bool_),
+                          "path": ((), np.float64), "path_origin": ((3,), np.float64),
+                          "path_rot": ((9,), np.float64)}
 # Contact arrays that must have the same length (one row per candidate pair / contact).
 _CONTACT_GROUPS = (("pair_i", "pair_j", "pair_class", "hist"),
                    ("wall_p", "wall_w", "wall_hist"),

@@ -31,7 +31,10 @@ H_WARM = 8  # 1.0 when columns H_X0_* .. H_OCT hold a solution of the previous s
 H_ROLL_X = 9  # elastic-plastic rolling spring: torque on body i scaled to R* (world, N m)
 H_ROLL_Y = 10
 H_ROLL_Z = 11
-N_HIST = 12
+# Separation certificate of a pair apart (m): the bodies are disjoint while the sum of their
+# paths (kernels.pose.pose_path) stays below it (geom_pairs). 0: none.
+H_SEP = 12
+N_HIST = 13
 
 # Status of one contact evaluation (geom_sq.midway_solve uses the same codes).
 ST_CONVERGED = 0

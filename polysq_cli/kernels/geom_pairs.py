@@ -3,16 +3,26 @@
 All share one signature (DESIGN.md §4)::
 
     geom_<class>(rows, pair_i, pair_j, origin, rot, shape_id, semi_axes, blockiness, r_bound,
-                 hist, tol, max_iter, touch, overlap, normal, point, status, iters) -> failures
+                 path, hist, tol, max_iter, touch, overlap, normal, point, status, iters)
+        -> failures
 
 rows : (K,) int64, contact rows of this class. pair_i, pair_j : (C,) int64 particle indices.
 origin : (N, 3) geometric origins, m. rot : (N, 9) shape-frame -> world rotations (row-major).
 shape_id : (N,) int64. semi_axes : (S, 6) m. blockiness : (S, 2) n1, n2. r_bound : (S,) m,
-bounding radius about the origin. hist : (C, N_HIST) contact history, read and written (warm
-start columns). tol, max_iter : Newton settings. Written per row: touch (bool, the bodies
+bounding radius about the origin. path : (N,) m, each particle's summed pose distances
+(``kernels.pose.pose_path``; NaN where not tracked: no certificate). hist : (C, N_HIST) contact
+history, read and written (warm start and separation certificate columns). tol, max_iter : Newton settings. Written per row: touch (bool, the bodies
 overlap by a converged solve: a failed solve carries no force), overlap (m),
 normal (3, unit, from i to j), point (3, m, the midway point), status (ST_*), iters (Newton
 iterations). Returns the number of rows whose solve did not converge.
+
+Separation certificates (the Newton classes): a pair proven apart by a gap g (the centre-line
+support gap, the rescue's plane, or the plane of a midway point with common gauge t >= 1) stores
+H_SEP = g - 1e-9 L + path_i + path_j. The gap between two convex bodies along a fixed direction
+moves by at most the pose distances of the two bodies (``pose_path``), and a path only grows by
+them, so while H_SEP > path_i + path_j the bodies are still apart: the row is written as apart
+(converged, not touching, no iterations) without any transcendental function, and its history
+is left as it was (a warm start stays for when the certificate runs out).
 
 Lengths are normalised per pair by L = r_i + r_j and shifted to O_i before solving, so the
 tolerances are relative. The Newton kernels run their rows in parallel; each row writes only
@@ -25,8 +35,8 @@ import numba
 
 from polysq_cli.kernels._jit import jit
 from polysq_cli.kernels.finite import finite
-from polysq_cli.kernels.constants import (H_MU, H_OCT, H_WARM, H_X0_X, H_X0_Y, H_X0_Z,
-                                          ST_CONVERGED, ST_SEPARATED, ST_SINGULAR)
+from polysq_cli.kernels.constants import (H_MU, H_OCT, H_SEP, H_WARM, H_X0_X, H_X0_Y,
+                                          H_X0_Z, ST_CONVERGED, ST_SEPARATED, ST_SINGULAR)
 from polysq_cli.kernels.geom_polysq import contact_polysq
 from polysq_cli.kernels.geom_sq import contact_sq
 from polysq_cli.kernels.quat import rot_apply, rot_apply_t
@@ -89,6 +99,30 @@ def _store(k, i, st, touching, ov, nx, ny, nz, X, mu, octp, it, L, Ri, origin, h
 
 
 @jit
+def _certified(k, i, j, path, hist):
+    return hist[k, H_SEP] > path[i] + path[j]
+
+
+@jit
+def _certify(k, i, j, gap, L, path, hist):
+    """Keep the separation ``gap`` (normalised) proven at this pose, less 1e-9 L for round-off,
+    as a certificate (0: none)."""
+    slack = (gap - 1e-9) * L
+    c = slack + path[i] + path[j]
+    hist[k, H_SEP] = c if slack > 0.0 and finite(c) else 0.0
+
+
+@jit
+def _apart(k, status, touch, overlap, iters):
+    """A certified pair: apart, no solve; its warm start (if any) is kept for when the
+    certificate runs out."""
+    status[k] = ST_CONVERGED
+    touch[k] = False
+    overlap[k] = 0.0
+    iters[k] = 0
+
+
+@jit
 def _separated(k, status, touch, overlap, iters, hist):
     status[k] = ST_SEPARATED
     touch[k] = False
@@ -99,7 +133,7 @@ def _separated(k, status, touch, overlap, iters, hist):
 
 @jit(parallel=True)
 def geom_sphere_sphere(rows, pair_i, pair_j, origin, rot, shape_id, semi_axes, blockiness,
-                       r_bound, hist, tol, max_iter, touch, overlap, normal, point, status,
+                       r_bound, path, hist, tol, max_iter, touch, overlap, normal, point, status,
                        iters):
     """Closed form for two spheres: overlap r_i + r_j - d, normal along the centre line, point on
     it where |X - O_i| / r_i = |X - O_j| / r_j (the midway point of the gauges)."""
@@ -138,7 +172,7 @@ def geom_sphere_sphere(rows, pair_i, pair_j, origin, rot, shape_id, semi_axes, b
 
 @jit(parallel=True)
 def geom_sq_sq(rows, pair_i, pair_j, origin, rot, shape_id, semi_axes, blockiness, r_bound,
-               hist, tol, max_iter, touch, overlap, normal, point, status, iters):
+               path, hist, tol, max_iter, touch, overlap, normal, point, status, iters):
     """Symmetric superquadrics and ellipsoids (one body each, no octant logic)."""
     failures = 0
     for m in numba.prange(rows.shape[0]):
@@ -150,12 +184,16 @@ def geom_sq_sq(rows, pair_i, pair_j, origin, rot, shape_id, semi_axes, blockines
         if sep:
             _separated(k, status, touch, overlap, iters, hist)
             continue
+        if _certified(k, i, j, path, hist):
+            _apart(k, status, touch, overlap, iters)
+            continue
         warm, Xw, muw, octw = _warm_guess(k, hist, Ri, L)
-        st, touching, ov, nx, ny, nz, X, mu, it = contact_sq(
+        st, touching, ov, nx, ny, nz, X, mu, it, gap = contact_sq(
             (0.0, 0.0, 0.0), Ri, si, n1i, n2i, Oj, Rj, sj, n1j, n2j, warm, Xw, muw, tol,
             max_iter)
         if st != ST_CONVERGED:
             failures += 1
+        _certify(k, i, j, gap, L, path, hist)
         _store(k, i, st, touching, ov, nx, ny, nz, X, mu, 0, it, L, Ri, origin, hist, touch,
                overlap, normal, point, status, iters)
     return failures
@@ -163,7 +201,7 @@ def geom_sq_sq(rows, pair_i, pair_j, origin, rot, shape_id, semi_axes, blockines
 
 @jit(parallel=True)
 def geom_polysq_polysq(rows, pair_i, pair_j, origin, rot, shape_id, semi_axes, blockiness,
-                       r_bound, hist, tol, max_iter, touch, overlap, normal, point, status,
+                       r_bound, path, hist, tol, max_iter, touch, overlap, normal, point, status,
                        iters):
     """Poly-superquadrics: octant OBBs, octant-pair Newton, octant check (geom_polysq)."""
     failures = 0
@@ -176,12 +214,16 @@ def geom_polysq_polysq(rows, pair_i, pair_j, origin, rot, shape_id, semi_axes, b
         if sep:
             _separated(k, status, touch, overlap, iters, hist)
             continue
+        if _certified(k, i, j, path, hist):
+            _apart(k, status, touch, overlap, iters)
+            continue
         warm, Xw, muw, octw = _warm_guess(k, hist, Ri, L)
-        st, touching, ov, nx, ny, nz, X, mu, octp, it, tried = contact_polysq(
+        st, touching, ov, nx, ny, nz, X, mu, octp, it, tried, gap = contact_polysq(
             (0.0, 0.0, 0.0), Ri, si, n1i, n2i, Oj, Rj, sj, n1j, n2j, warm, Xw, muw, octw, tol,
             max_iter)
         if st != ST_CONVERGED:
             failures += 1
+        _certify(k, i, j, gap, L, path, hist)
         _store(k, i, st, touching, ov, nx, ny, nz, X, mu, octp, it, L, Ri, origin, hist,
                touch, overlap, normal, point, status, iters)
     return failures

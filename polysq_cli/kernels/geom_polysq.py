@@ -16,7 +16,7 @@ import math
 from polysq_cli.kernels._jit import jit
 from polysq_cli.kernels.geom_sq import (CONVERGED, MAX_ITER, finish_contact, in_octant,
                                         midway_solve, no_contact, octant_of, rescue,
-                                        segment_guess)
+                                        segment_guess, separation_at)
 from polysq_cli.kernels.obb import body_box, centre_in_a, obb_overlap, rel_rotation
 from polysq_cli.kernels.quat import rot_apply_t
 
@@ -96,10 +96,12 @@ def contact_polysq(Oi, Ri, semi_i, n1i, n2i, Oj, Rj, semi_j, n1j, n2j, warm, Xw,
     piecewise gauge). ``warm``/``Xw``/``muw``/``octw`` come from the contact history
     (octw = 8 ki + kj).
 
-    Returns (status, touching, overlap, nx, ny, nz, X, mu, oct_pair, iterations, pairs_tried).
+    Returns (status, touching, overlap, nx, ny, nz, X, mu, oct_pair, iterations, pairs_tried,
+    gap), gap > 0 the separation proven for a pair apart (normalised; 0 when none was measured).
     """
-    if no_contact(Oi, Ri, semi_i, n1i, n2i, Oj, Rj, semi_j, n1j, n2j):
-        return CONVERGED, False, 0.0, 0.0, 0.0, 0.0, Oi, math.nan, -1, 0, 0
+    sep, gap = no_contact(Oi, Ri, semi_i, n1i, n2i, Oj, Rj, semi_j, n1j, n2j)
+    if sep:
+        return CONVERGED, False, 0.0, 0.0, 0.0, 0.0, Oi, math.nan, -1, 0, 0, gap
     iters = 0
     tried = 0
     found = -1
@@ -124,7 +126,7 @@ def contact_polysq(Oi, Ri, semi_i, n1i, n2i, Oj, Rj, semi_j, n1j, n2j, warm, Xw,
     if found < 0:
         mask = surviving_octant_pairs(Oi, Ri, semi_i, Oj, Rj, semi_j)
         if mask == 0:
-            return CONVERGED, False, 0.0, 0.0, 0.0, 0.0, Oi, math.nan, -1, iters, tried
+            return CONVERGED, False, 0.0, 0.0, 0.0, 0.0, Oi, math.nan, -1, iters, tried, 0.0
         seg = segment_guess(Oi, Ri, semi_i, n1i, n2i, Oj, Rj, semi_j, n1j, n2j)
         if tried == 0:
             X = seg
@@ -154,21 +156,22 @@ def contact_polysq(Oi, Ri, semi_i, n1i, n2i, Oj, Rj, semi_j, n1j, n2j, warm, Xw,
                 status = CONVERGED
                 break
     if found < 0:
-        sep, X, mu, t, it = rescue(X, mu, Oi, Ri, semi_i, n1i, n2i, -1, Oj, Rj, semi_j, n1j,
-                                    n2j, -1, seg, tol, max_iter)
+        sep, X, mu, t, it, gap = rescue(X, mu, Oi, Ri, semi_i, n1i, n2i, -1, Oj, Rj, semi_j,
+                                         n1j, n2j, -1, seg, tol, max_iter)
         iters += it
         if sep:
-            return CONVERGED, False, 0.0, 0.0, 0.0, 0.0, X, mu, -1, iters, tried
+            return CONVERGED, False, 0.0, 0.0, 0.0, 0.0, X, mu, -1, iters, tried, gap
         if t < 0.0:
-            return MAX_ITER, False, 0.0, 0.0, 0.0, 0.0, X, mu, -1, iters, tried
+            return MAX_ITER, False, 0.0, 0.0, 0.0, 0.0, X, mu, -1, iters, tried, 0.0
         status = CONVERGED
         xi, yi, zi = rot_apply_t(Ri, X[0] - Oi[0], X[1] - Oi[1], X[2] - Oi[2])
         xj, yj, zj = rot_apply_t(Rj, X[0] - Oj[0], X[1] - Oj[1], X[2] - Oj[2])
         found = 8 * octant_of(xi, yi, zi) + octant_of(xj, yj, zj)
     if t >= 1.0:
-        return status, False, 0.0, 0.0, 0.0, 0.0, X, mu, found, iters, tried
+        gap = separation_at(X, Oi, Ri, semi_i, n1i, n2i, Oj, Rj, semi_j, n1j, n2j)
+        return status, False, 0.0, 0.0, 0.0, 0.0, X, mu, found, iters, tried, gap
     ok, overlap, nx, ny, nz = finish_contact(X, Oi, Ri, semi_i, n1i, n2i, Oj, Rj, semi_j, n1j,
                                              n2j, tol, max_iter)
     if not ok:
-        return MAX_ITER, False, 0.0, 0.0, 0.0, 0.0, X, mu, found, iters, tried
-    return status, True, overlap, nx, ny, nz, X, mu, found, iters, tried
+        return MAX_ITER, False, 0.0, 0.0, 0.0, 0.0, X, mu, found, iters, tried, 0.0
+    return status, True, overlap, nx, ny, nz, X, mu, found, iters, tried, 0.0

@@ -452,15 +452,33 @@ def finish_contact(X, Oi, Ri, semi_i, n1i, n2i, Oj, Rj, semi_j, n1j, n2j, tol, m
 def no_contact(Oi, Ri, semi_i, n1i, n2i, Oj, Rj, semi_j, n1j, n2j):
     """Exact certificates of no contact, cheapest first: the boxes of the whole bodies are
     disjoint (no transcendental functions), or the plane normal to the centre line separates the
-    support points. A separated pair returns no midway point, so it keeps no warm start."""
+    support points. A separated pair returns no midway point, so it keeps no warm start.
+
+    Returns (separated, gap): gap > 0 is the separation proven along the centre line
+    (``support_gap``, normalised), 0 when the boxes proved it or nothing did."""
     if bodies_separated(Oi, Ri, semi_i, Oj, Rj, semi_j):
-        return True
+        return True, 0.0
     dx = Oj[0] - Oi[0]
     dy = Oj[1] - Oi[1]
     dz = Oj[2] - Oi[2]
     d = math.sqrt(dx * dx + dy * dy + dz * dz)
-    return d > 0.0 and support_gap(dx / d, dy / d, dz / d, Oi, Ri, semi_i, n1i, n2i, Oj, Rj,
-                                   semi_j, n1j, n2j) > 0.0
+    if not d > 0.0:
+        return False, 0.0
+    gap = support_gap(dx / d, dy / d, dz / d, Oi, Ri, semi_i, n1i, n2i, Oj, Rj, semi_j, n1j,
+                      n2j)
+    return gap > 0.0, max(gap, 0.0)
+
+
+@jit
+def separation_at(X, Oi, Ri, semi_i, n1i, n2i, Oj, Rj, semi_j, n1j, n2j):
+    """Separation along the normal of body i's gauge at X (``support_gap``; <= 0: none proven).
+    At a converged midway point with common gauge t >= 1 that plane separates the bodies."""
+    g, gx, gy, gz = gauge_grad_world(X, Oi, Ri, semi_i, n1i, n2i, -1)
+    norm = math.sqrt(gx * gx + gy * gy + gz * gz)
+    if not (norm > 0.0 and finite(norm)):
+        return 0.0
+    return support_gap(gx / norm, gy / norm, gz / norm, Oi, Ri, semi_i, n1i, n2i, Oj, Rj,
+                       semi_j, n1j, n2j)
 
 
 @jit
@@ -474,10 +492,12 @@ def contact_sq(Oi, Ri, semi_i, n1i, n2i, Oj, Rj, semi_j, n1j, n2j, warm, Xw, muw
     solve if Newton failed and the last normal does not separate the bodies. All lengths are
     normalised by the caller.
 
-    Returns (status, touching, overlap, nx, ny, nz, X, mu, iterations).
+    Returns (status, touching, overlap, nx, ny, nz, X, mu, iterations, gap), gap > 0 the
+    separation proven for a pair apart (normalised; 0 when none was measured).
     """
-    if no_contact(Oi, Ri, semi_i, n1i, n2i, Oj, Rj, semi_j, n1j, n2j):
-        return CONVERGED, False, 0.0, 0.0, 0.0, 0.0, Oi, math.nan, 0
+    sep, gap = no_contact(Oi, Ri, semi_i, n1i, n2i, Oj, Rj, semi_j, n1j, n2j)
+    if sep:
+        return CONVERGED, False, 0.0, 0.0, 0.0, 0.0, Oi, math.nan, 0, gap
     iters = 0
     status = MAX_ITER
     X = Oi
@@ -494,37 +514,37 @@ def contact_sq(Oi, Ri, semi_i, n1i, n2i, Oj, Rj, semi_j, n1j, n2j, warm, Xw, muw
                                             n2j, 0, seg, -1.0, tol, max_iter)
         iters += it
     if status != CONVERGED:
-        sep, X, mu, t, it = rescue(X, mu, Oi, Ri, semi_i, n1i, n2i, 0, Oj, Rj, semi_j, n1j, n2j,
-                                    0, seg, tol, max_iter)
+        sep, X, mu, t, it, gap = rescue(X, mu, Oi, Ri, semi_i, n1i, n2i, 0, Oj, Rj, semi_j,
+                                         n1j, n2j, 0, seg, tol, max_iter)
         iters += it
         if sep:
-            return CONVERGED, False, 0.0, 0.0, 0.0, 0.0, X, mu, iters
+            return CONVERGED, False, 0.0, 0.0, 0.0, 0.0, X, mu, iters, gap
         status = CONVERGED if finite(t) else MAX_ITER
         if t < 0.0:
-            return MAX_ITER, False, 0.0, 0.0, 0.0, 0.0, X, mu, iters
+            return MAX_ITER, False, 0.0, 0.0, 0.0, 0.0, X, mu, iters, 0.0
     if t >= 1.0:
-        return status, False, 0.0, 0.0, 0.0, 0.0, X, mu, iters
+        gap = separation_at(X, Oi, Ri, semi_i, n1i, n2i, Oj, Rj, semi_j, n1j, n2j) \
+            if status == CONVERGED else 0.0
+        return status, False, 0.0, 0.0, 0.0, 0.0, X, mu, iters, gap
     ok, overlap, nx, ny, nz = finish_contact(X, Oi, Ri, semi_i, n1i, n2i, Oj, Rj, semi_j, n1j,
                                              n2j, tol, max_iter)
     if not ok:
-        return MAX_ITER, False, 0.0, 0.0, 0.0, 0.0, X, mu, iters
-    return status, True, overlap, nx, ny, nz, X, mu, iters
+        return MAX_ITER, False, 0.0, 0.0, 0.0, 0.0, X, mu, iters, 0.0
+    return status, True, overlap, nx, ny, nz, X, mu, iters, 0.0
 
 
 @jit
 def rescue(X, mu, Oi, Ri, semi_i, n1i, n2i, oct_i, Oj, Rj, semi_j, n1j, n2j, oct_j, seg, tol,
-            max_iter):
+           max_iter):
     """After a failed Newton solve: prove separation along the last normal estimate, else run
-    the dual solve. Returns (separated, X, mu, t, iterations); t < 0 flags a failure."""
+    the dual solve. Returns (separated, X, mu, t, iterations, gap); t < 0 flags a failure, gap
+    is the proven separation (normalised) when separated."""
     if finite(X[0] + X[1] + X[2]):
-        g, gx, gy, gz = gauge_grad_world(X, Oi, Ri, semi_i, n1i, n2i, -1)
-        norm = math.sqrt(gx * gx + gy * gy + gz * gz)
-        if norm > 0.0 and finite(norm) and support_gap(
-                gx / norm, gy / norm, gz / norm, Oi, Ri, semi_i, n1i, n2i, Oj, Rj, semi_j, n1j,
-                n2j) > 0.0:
-            return True, X, mu, 2.0, 0
+        gap = separation_at(X, Oi, Ri, semi_i, n1i, n2i, Oj, Rj, semi_j, n1j, n2j)
+        if gap > 0.0:
+            return True, X, mu, 2.0, 0, gap
     st, X, mu, t, it = dual_solve(Oi, Ri, semi_i, n1i, n2i, oct_i, Oj, Rj, semi_j, n1j, n2j,
                                   oct_j, seg, -1.0, tol, max_iter)
     if st != CONVERGED:
-        return False, X, mu, -1.0, it
-    return False, X, mu, t, it
+        return False, X, mu, -1.0, it, 0.0
+    return False, X, mu, t, it, 0.0

@@ -6,10 +6,24 @@ A_geo = A_P V_P^T and X_O = X_G - A_geo x_c, with V_P the shape's principal axes
 centroid offset.
 """
 
+import math
+
 import numba
 
 from polysq_cli.kernels._jit import jit
+from polysq_cli.kernels.finite import finite
 from polysq_cli.kernels.quat import quat_to_rot, rot_apply, rot_mul_t
+
+
+@jit
+def _pose(k, pos, quat, shape_id, centroid, q_principal):
+    """Geometric origin (3-tuple) and shape-frame rotation (9-tuple) of particle k."""
+    s = shape_id[k]
+    AP = quat_to_rot(quat[k, 0], quat[k, 1], quat[k, 2], quat[k, 3])
+    VP = quat_to_rot(q_principal[s, 0], q_principal[s, 1], q_principal[s, 2], q_principal[s, 3])
+    A = rot_mul_t(AP, VP)
+    cx, cy, cz = rot_apply(A, centroid[s, 0], centroid[s, 1], centroid[s, 2])
+    return (pos[k, 0] - cx, pos[k, 1] - cy, pos[k, 2] - cz), A
 
 
 @jit(parallel=True)
@@ -29,14 +43,43 @@ def geometric_pose(pos, quat, shape_id, centroid, q_principal, origin, rot):
     Parallel over particles (each writes its own rows: the same values on any thread count).
     """
     for k in numba.prange(pos.shape[0]):
-        s = shape_id[k]
-        AP = quat_to_rot(quat[k, 0], quat[k, 1], quat[k, 2], quat[k, 3])
-        VP = quat_to_rot(q_principal[s, 0], q_principal[s, 1], q_principal[s, 2],
-                         q_principal[s, 3])
-        A = rot_mul_t(AP, VP)
-        cx, cy, cz = rot_apply(A, centroid[s, 0], centroid[s, 1], centroid[s, 2])
-        origin[k, 0] = pos[k, 0] - cx
-        origin[k, 1] = pos[k, 1] - cy
-        origin[k, 2] = pos[k, 2] - cz
+        O, A = _pose(k, pos, quat, shape_id, centroid, q_principal)
+        for m in range(3):
+            origin[k, m] = O[m]
         for m in range(9):
             rot[k, m] = A[m]
+
+
+@jit(parallel=True)
+def pose_path(origin, rot, shape_id, r_bound, path, path_origin, path_rot):
+    """Add each particle's pose distance since the last call to its path length, m.
+
+    The pose distance of two poses (O, R), (O', R') is |O' - O| + r_bound |R' - R|_2 (a metric;
+    |R' - R|_2 = 2 sin(theta / 2) = |R' - R|_F / sqrt(2) for rotations): it bounds how far any
+    support value u . O + max_x u . R x of the body moves, so the separation certificates of
+    geom_pairs hold while the summed paths of two bodies stay below their slack. ``path`` only
+    grows: each increment is rounded up (a relative 1e-12 plus one ulp of the sum), and a
+    particle whose reference pose ``path_origin``/``path_rot`` is unknown (NaN) jumps by twice
+    the largest bounding radius, which voids every certificate it is part of. The reference
+    pose is then set to the current one.
+    """
+    jump = 0.0
+    for s in range(r_bound.shape[0]):
+        jump = max(jump, 2.0 * r_bound[s])
+    for k in numba.prange(origin.shape[0]):
+        dx = origin[k, 0] - path_origin[k, 0]
+        dy = origin[k, 1] - path_origin[k, 1]
+        dz = origin[k, 2] - path_origin[k, 2]
+        f2 = 0.0
+        for m in range(9):
+            e = rot[k, m] - path_rot[k, m]
+            f2 += e * e
+        d = math.sqrt(dx * dx + dy * dy + dz * dz) + r_bound[shape_id[k]] * math.sqrt(0.5 * f2)
+        if not finite(d):
+            d = jump
+        base = path[k] if finite(path[k]) else 0.0
+        path[k] = base + d * (1.0 + 1e-12) + 2.3e-16 * base
+        for m in range(3):
+            path_origin[k, m] = origin[k, m]
+        for m in range(9):
+            path_rot[k, m] = rot[k, m]

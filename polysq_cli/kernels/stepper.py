@@ -46,7 +46,7 @@ from polysq_cli.kernels.integrate import (angular_velocity, integrate_first_half
                                           integrate_second_half)
 from polysq_cli.kernels.law_hertz_mindlin import (add_pair_row, law_hertz_mindlin,
                                                   law_hertz_mindlin_wall, reduce_wall_forces)
-from polysq_cli.kernels.pose import geometric_pose
+from polysq_cli.kernels.pose import geometric_pose, pose_path
 
 RUN_DONE = 0
 RUN_REBUILD = 1
@@ -207,7 +207,7 @@ def _pairs(part, shp, pose, pairs, pscr, pair_params, tol, max_iter, dt, stats, 
         shape_id, active = part
     origin, rot = pose
     semi_axes, blockiness, r_bound = shp[1], shp[2], shp[3]
-    pair_i, pair_j, hist, class_rows, class_start, law_rows = pairs
+    pair_i, pair_j, hist, class_rows, class_start, law_rows, path, path_origin, path_rot = pairs
     touch, overlap, normal, point, status, iters, force, torque_i, torque_j, spare_force, \
         spare_torque, part_stats = pscr
     m = pair_i.shape[0]
@@ -224,16 +224,18 @@ def _pairs(part, shp, pose, pairs, pscr, pair_params, tol, max_iter, dt, stats, 
             continue
         if klass == SPHERE:
             failures += geom_sphere_sphere(rows, pair_i, pair_j, origin, rot, shape_id,
-                                           semi_axes, blockiness, r_bound, hist, tol, max_iter,
+                                           semi_axes, blockiness, r_bound, path, hist, tol,
+                                           max_iter,
                                            touch, overlap, normal, point, status, iters)
         elif klass == POLYSQ:
             failures += geom_polysq_polysq(rows, pair_i, pair_j, origin, rot, shape_id,
-                                           semi_axes, blockiness, r_bound, hist, tol, max_iter,
+                                           semi_axes, blockiness, r_bound, path, hist, tol,
+                                           max_iter,
                                            touch, overlap, normal, point, status, iters)
         else:
             failures += geom_sq_sq(rows, pair_i, pair_j, origin, rot, shape_id, semi_axes,
-                                   blockiness, r_bound, hist, tol, max_iter, touch, overlap,
-                                   normal, point, status, iters)
+                                   blockiness, r_bound, path, hist, tol, max_iter, touch,
+                                   overlap, normal, point, status, iters)
     stats[S_FAILURES] += failures
     stats[S_SLIDING] += law_hertz_mindlin(law_rows, pair_i, pair_j, touch, overlap, normal, point,
                                           pos, vel, omega, quat, mass, inertia, r_eq,
@@ -351,6 +353,9 @@ def _evaluate(part, shp, pose, pairs, pscr, planes, pbuf, mesh, mbuf, counts, bu
     geometric_pose(pos, quat, shape_id, shp[4], shp[5], origin, rot)
     if needs_rebuild(origin, build[0], active, build[1], skin):
         return RUN_REBUILD
+    if pairs[6].shape[0]:
+        # Bodies of the Newton classes: their separation certificates need the paths.
+        pose_path(origin, rot, shape_id, shp[3], pairs[6], pairs[7], pairs[8])
     # Wall geometry first: it changes nothing persistent, so a buffer overflow can return here
     # and the call be repeated without advancing any spring or warm start twice.
     k_planes = 0

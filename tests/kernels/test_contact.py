@@ -37,7 +37,8 @@ def run_kernel(kernel, shapes, origins, rots, pairs, hist=None, tol=1e-12):
     fails = kernel(np.arange(n, dtype=np.int64), pair_i, pair_j, np.asarray(origins, float),
                    np.asarray(rots, float).reshape(-1, 9), np.arange(len(shapes), dtype=np.int64)
                    if len(shapes) == len(origins) else np.zeros(len(origins), np.int64),
-                   table.semi_axes, table.blockiness, table.r_bound, hist, tol, 50,
+                   table.semi_axes, table.blockiness, table.r_bound,
+                   np.full(len(origins), np.nan), hist, tol, 50,
                    out["touch"], out["overlap"], out["normal"], out["point"], out["status"],
                    out["iters"])
     out["failures"] = fails

@@ -87,7 +87,8 @@ def run(kernel, scene, hist=None, tol=1e-12, max_iter=50):
                iters=np.zeros(n, np.int64))
     failures = kernel(scene["rows"], scene["pair_i"], scene["pair_j"], scene["origin"],
                       scene["rot"], scene["shape_id"], scene["semi_axes"], scene["blockiness"],
-                      scene["r_bound"], hist, tol, max_iter, out["touch"], out["overlap"],
+                      scene["r_bound"], np.full(scene["origin"].shape[0], np.nan), hist, tol,
+                      max_iter, out["touch"], out["overlap"],
                       out["normal"], out["point"], out["status"], out["iters"])
     out["failures"] = failures
     out["hist"] = hist

@@ -14,7 +14,7 @@ import numpy as np
 
 from polysq_cli.engine.dispatch import PAIR_GEOMETRY, pair_class
 from polysq_cli.kernels.broadphase import build_pairs, needs_rebuild
-from polysq_cli.kernels.constants import N_HIST, ST_CONVERGED, ST_SEPARATED
+from polysq_cli.kernels.constants import N_HIST, SPHERE, ST_CONVERGED, ST_SEPARATED
 from polysq_cli.kernels.geom_mesh import mesh_contacts
 from polysq_cli.kernels.geom_wall import geom_planes
 from polysq_cli.kernels.history import carry_history
@@ -22,7 +22,7 @@ from polysq_cli.kernels.integrate import (angular_velocity, integrate_first_half
                                           integrate_second_half)
 from polysq_cli.kernels.law_hertz_mindlin import (law_hertz_mindlin, law_hertz_mindlin_wall,
                                                   reduce_forces, reduce_wall_forces)
-from polysq_cli.kernels.pose import geometric_pose
+from polysq_cli.kernels.pose import geometric_pose, pose_path
 from polysq_cli.state.particles import ACTIVE
 
 FEATURE_STRIDE = 1 << 40
@@ -54,7 +54,7 @@ def forces(scene) -> dict:
         c.origin_at_build = scene.origin.copy()
         c.active_at_build = active.copy()
         c.rebuilds += 1
-    _pairs(scene, active, stats)
+    _pairs(scene, active, stats, _paths(scene))
     if scene.planes.point.shape[0]:
         _planes(scene, active, stats)
     if scene.walls is not None and scene.walls.triangles.shape[0]:
@@ -62,12 +62,27 @@ def forces(scene) -> dict:
     return stats
 
 
+def _paths(scene):
+    """The particles' paths for the separation certificates, tracked as the engine does."""
+    c = scene.contacts
+    p = scene.particles
+    if not (scene.shapes.shape_class[p.shape_id] != SPHERE).any():
+        return np.zeros(0)
+    if c.path is None:
+        c.path = np.full(p.n, np.nan)
+        c.path_origin = np.full((p.n, 3), np.nan)
+        c.path_rot = np.full((p.n, 9), np.nan)
+    pose_path(scene.origin, scene.rot, p.shape_id, scene.shapes.r_bound, c.path, c.path_origin,
+              c.path_rot)
+    return c.path
+
+
 def _note(stats, ratios):
     if ratios.size and ratios.max() > stats["ratio"]:
         stats["ratio"] = float(ratios.max())
 
 
-def _pairs(scene, active, stats):
+def _pairs(scene, active, stats, path):
     p = scene.particles
     c = scene.contacts
     m = c.pair_i.size
@@ -88,7 +103,8 @@ def _pairs(scene, active, stats):
         if rows.size == 0:
             continue
         stats["failures"] += kernel(rows, c.pair_i, c.pair_j, scene.origin, scene.rot,
-                                    p.shape_id, sh.semi_axes, sh.blockiness, sh.r_bound, c.hist,
+                                    p.shape_id, sh.semi_axes, sh.blockiness, sh.r_bound,
+                                    path, c.hist,
                                     scene.newton_tol, scene.newton_max_iter, touch, overlap,
                                     normal, point, status, iters)
     stats["iterations"] += int(iters.sum())
