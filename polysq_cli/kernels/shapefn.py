@@ -175,22 +175,30 @@ def polysq_support(ux, uy, uz, semi, n1, n2):
     p1 /= top
     p2 /= top
     p3 /= top
-    q1 = n1 / (n1 - 1.0)
-    q2 = n2 / (n2 - 1.0)
-    S = p1 ** q2 + p2 ** q2
+    # With q = n / (n - 1), p^q = p * p^(1 / (n - 1)): each power is taken once, 6 powers in all
+    # (4 when n1 = n2) instead of the 11 of the formula as written in PHYSICS.md §3.
+    e1 = p1 ** (1.0 / (n2 - 1.0))
+    e2 = p2 ** (1.0 / (n2 - 1.0))
+    e3 = p3 ** (1.0 / (n1 - 1.0))
+    S = p1 * e1 + p2 * e2  # p1^q2 + p2^q2
     if S > 0.0:
-        P = S ** (1.0 / q2)
-        T = P ** q1 + p3 ** q1
-        t1 = T ** (1.0 / n1)
-        rho = P ** (1.0 / (n1 - 1.0)) / t1
-        sn = S ** (1.0 / n2)
-        X = rho * p1 ** (1.0 / (n2 - 1.0)) / sn
-        Y = rho * p2 ** (1.0 / (n2 - 1.0)) / sn
+        if n1 == n2:
+            # P = S^(1/q), P^(1/(n-1)) = S^(1/n): rho / S^(1/n2) = 1 / t1.
+            t1 = (S + p3 * e3) ** (1.0 / n1)
+            X = e1 / t1
+            Y = e2 / t1
+        else:
+            sn = S ** (1.0 / n2)
+            P = S / sn  # S^(1/q2)
+            eP = P ** (1.0 / (n1 - 1.0))
+            t1 = (P * eP + p3 * e3) ** (1.0 / n1)  # T = P^q1 + p3^q1
+            rho = eP / t1  # P^(1/(n1-1)) / t1
+            X = rho * e1 / sn
+            Y = rho * e2 / sn
     else:
-        T = p3 ** q1
-        t1 = T ** (1.0 / n1)
+        t1 = (p3 * e3) ** (1.0 / n1)
         X = 0.0
         Y = 0.0
-    W = p3 ** (1.0 / (n1 - 1.0)) / t1
+    W = e3 / t1
     return (a * X if ux >= 0.0 else -a * X, b * Y if uy >= 0.0 else -b * Y,
             c * W if uz >= 0.0 else -c * W)
