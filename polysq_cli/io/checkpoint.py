@@ -204,10 +204,10 @@ def _read(path: Path) -> _Stored:
             if attrs.get("format") != FORMAT:
                 raise ValueError(f"checkpoint {path} is not a polysq checkpoint "
                                  f"(format {attrs.get('format')!r})")
-            if attrs.get("format_version") != FORMAT_VERSION:
+            if attrs.get("format_version") not in (2, FORMAT_VERSION):
                 raise ValueError(f"checkpoint {path} has format version "
-                                 f"{attrs.get('format_version')}, this program reads version "
-                                 f"{FORMAT_VERSION}")
+                                 f"{attrs.get('format_version')}, this program reads versions "
+                                 f"2 and {FORMAT_VERSION}")
             data, group_attrs = {}, {}
             for gname, group in f.items():
                 if not isinstance(group, h5py.Group):
@@ -225,6 +225,8 @@ def _read(path: Path) -> _Stored:
             for k in ("none_fields", "names"):
                 if k in g:
                     g[k] = json.loads(g[k])
+        if attrs["format_version"] == 2:
+            _upgrade_from_2(data, group_attrs)
     except ValueError as exc:
         if str(exc).startswith(f"checkpoint {path}"):
             raise
@@ -233,6 +235,19 @@ def _read(path: Path) -> _Stored:
         raise ValueError(f"checkpoint {path} cannot be read (truncated or damaged?): "
                          f"{_one_line(exc)}") from None
     return _Stored(attrs, data, group_attrs)
+
+
+def _upgrade_from_2(data: dict, group_attrs: dict) -> None:
+    """Version 2 had no separation certificates: a 13th history column of zeros (no
+    certificate) and no paths (tracked afresh after loading)."""
+    for name in ("hist", "wall_hist", "mesh_hist"):
+        key = f"contacts/{name}"
+        arr = data.get(key)
+        if arr is not None and arr.ndim == 2 and arr.shape[1] == 12:
+            data[key] = np.concatenate([arr, np.zeros((arr.shape[0], 1))], axis=1)
+    contacts = group_attrs.setdefault("contacts", {})
+    contacts["none_fields"] = list(contacts.get("none_fields", [])) + [
+        "path", "path_origin", "path_rot"]
 
 
 def _attr(v):

@@ -19,6 +19,7 @@ from polysq_cli.engine.step import advance, prime
 from polysq_cli.io import (SeriesWriter, TrajectoryWriter, checkpoint_info, latest_checkpoint,
                            load_checkpoint, read_trajectory, save_checkpoint)
 from polysq_cli.io import checkpoint as ckpt_module
+from polysq_cli.kernels.constants import H_SEP, N_HIST
 from polysq_cli.shapes import Shape
 from polysq_cli.state.particles import DISCHARGED, WAITING
 from polysq_cli.state.walls import WallMesh, Walls
@@ -218,6 +219,29 @@ def test_refuses_foreign_damaged_and_mismatched_files(saved, tmp_path):
     assert "mesh walls" in _refused(path, no_walls)
 
     assert "does not exist" in _refused(tmp_path / "missing.h5")
+
+
+def test_a_version_2_checkpoint_loads_without_certificates(saved, tmp_path):
+    """Version 2 (before the separation certificates): 12 history columns and no paths. It
+    loads with an empty 13th column and untracked paths, and the run goes on."""
+    scene, _, path = saved
+    assert scene.contacts.path is not None and (scene.contacts.hist[:, H_SEP] > 0).any()
+    old = tmp_path / "v2.h5"
+    shutil.copy(path, old)
+    with h5py.File(old, "r+") as f:
+        f.attrs["format_version"] = 2
+        for name in ("hist", "wall_hist", "mesh_hist"):
+            arr = f[f"contacts/{name}"][()]
+            del f[f"contacts/{name}"]
+            f[f"contacts/{name}"] = arr[:, :12]
+        for name in ("path", "path_origin", "path_rot"):
+            del f[f"contacts/{name}"]
+    fresh, _, _ = loaded(old)
+    c = fresh.contacts
+    assert c.path is None and c.hist.shape[1] == N_HIST and not c.hist[:, H_SEP].any()
+    assert same(c.hist[:, :12], scene.contacts.hist[:, :12])
+    advance(fresh, 20)
+    assert np.isfinite(fresh.particles.pos).all() and fresh.contacts.path is not None
 
 
 def test_previous_checkpoint_is_kept_and_used_when_the_current_is_damaged(tmp_path):
