@@ -21,7 +21,7 @@ from polysq_cli.engine.cached import CacheLoaded, refresh_kernel_cache
 from polysq_cli.engine.dispatch import pair_class
 from polysq_cli.engine.scene import Scene
 from polysq_cli.kernels.broadphase import build_pairs
-from polysq_cli.kernels.constants import N_HIST, SPHERE
+from polysq_cli.kernels.constants import H_SEP, N_HIST, SPHERE
 from polysq_cli.kernels.geom_mesh import (N_FACE_VALUES, N_SLOT_VALUES, N_SLOTS, _topology,
                                           candidate_lists)
 from polysq_cli.kernels.history import carry_history
@@ -113,6 +113,7 @@ def _paths(scene: Scene) -> tuple:
         c.path = np.full(n, np.nan)
         c.path_origin = np.full((n, 3), np.nan)
         c.path_rot = np.full((n, 9), np.nan)
+        c.hist[:, H_SEP] = 0.0  # certificates hold only against the paths they were made with
     return c.path, c.path_origin, c.path_rot
 
 

@@ -11,10 +11,11 @@ origin : (N, 3) geometric origins, m. rot : (N, 9) shape-frame -> world rotation
 shape_id : (N,) int64. semi_axes : (S, 6) m. blockiness : (S, 2) n1, n2. r_bound : (S,) m,
 bounding radius about the origin. path : (N,) m, each particle's summed pose distances
 (``kernels.pose.pose_path``; NaN where not tracked: no certificate). hist : (C, N_HIST) contact
-history, read and written (warm start and separation certificate columns). tol, max_iter : Newton settings. Written per row: touch (bool, the bodies
-overlap by a converged solve: a failed solve carries no force), overlap (m),
-normal (3, unit, from i to j), point (3, m, the midway point), status (ST_*), iters (Newton
-iterations). Returns the number of rows whose solve did not converge.
+history, read and written (warm start and separation certificate columns). tol, max_iter :
+Newton settings. Written per row: touch (bool, the bodies overlap by a converged solve: a failed
+solve carries no force), overlap (m), normal (3, unit, from i to j), point (3, m, the midway
+point), status (ST_*), iters (Newton iterations). Returns the number of rows whose solve did
+not converge.
 
 Separation certificates (the Newton classes): a pair proven apart by a gap g (the centre-line
 support gap, the rescue's plane, or the plane of a midway point with common gauge t >= 1) stores

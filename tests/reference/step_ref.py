@@ -14,7 +14,7 @@ import numpy as np
 
 from polysq_cli.engine.dispatch import PAIR_GEOMETRY, pair_class
 from polysq_cli.kernels.broadphase import build_pairs, needs_rebuild
-from polysq_cli.kernels.constants import N_HIST, SPHERE, ST_CONVERGED, ST_SEPARATED
+from polysq_cli.kernels.constants import H_SEP, N_HIST, SPHERE, ST_CONVERGED, ST_SEPARATED
 from polysq_cli.kernels.geom_mesh import mesh_contacts
 from polysq_cli.kernels.geom_wall import geom_planes
 from polysq_cli.kernels.history import carry_history
@@ -72,6 +72,7 @@ def _paths(scene):
         c.path = np.full(p.n, np.nan)
         c.path_origin = np.full((p.n, 3), np.nan)
         c.path_rot = np.full((p.n, 9), np.nan)
+        c.hist[:, H_SEP] = 0.0
     pose_path(scene.origin, scene.rot, p.shape_id, scene.shapes.r_bound, c.path, c.path_origin,
               c.path_rot)
     return c.path
