@@ -106,9 +106,10 @@ def contact(shape_i: Shape, origin_i, quat_i, shape_j: Shape, origin_j, quat_j,
     overlap, normal, point = _np.zeros(1), _np.zeros((1, 3)), _np.zeros((1, 3))
     status, iters = _np.zeros(1, dtype=_np.int64), _np.zeros(1, dtype=_np.int64)
     kernel = PAIR_GEOMETRY[int(table.shape_class.max())]
+    no_path = _np.full(2, _np.nan)  # no separation certificates: every call solves
     kernel(rows, pair_i, pair_j, origin, rot, shape_id, table.semi_axes, table.blockiness,
-           table.r_bound, _np.full(2, _np.nan), hist, float(tol), int(max_iter), touch, overlap, normal, point, status,
-           iters)
+           table.r_bound, no_path, hist, float(tol), int(max_iter), touch, overlap, normal,
+           point, status, iters)
     if status[0] not in (ST_CONVERGED, ST_SEPARATED):
         nan = _np.full(3, _np.nan)
         return Contact(float("nan"), nan, nan.copy(), False, int(iters[0]))

@@ -99,7 +99,7 @@ def _rebuild(scene: Scene, active: np.ndarray) -> None:
     c.rebuilds += 1
 
 
-def _paths(scene: Scene) -> tuple:
+def certificate_paths(scene: Scene) -> tuple:
     """(path (N,), path_origin (N, 3), path_rot (N, 9)) of the separation certificates
     (kernels.pose.pose_path), kept on the contact state: empty when every particle is a sphere
     (no Newton-class pair exists), NaN where never tracked."""
@@ -227,7 +227,7 @@ class _Run:
         else:
             self.build = (c.origin_at_build, np.ascontiguousarray(c.active_at_build, np.bool_))
         rows, start, law_rows = _class_rows(s, self.active, self.all_active)
-        self.pairs = (c.pair_i, c.pair_j, c.hist, rows, start, law_rows) + _paths(s)
+        self.pairs = (c.pair_i, c.pair_j, c.hist, rows, start, law_rows) + certificate_paths(s)
         self.pscr = (_work(s, "touch", (m,), np.bool_), _work(s, "overlap", (m,)),
                      _work(s, "normal", (m, 3)), _work(s, "point", (m, 3)),
                      _work(s, "status", (m,), np.int64), _work(s, "iters", (m,), np.int64),

@@ -225,13 +225,13 @@ def _pairs(part, shp, pose, pairs, pscr, pair_params, tol, max_iter, dt, stats, 
         if klass == SPHERE:
             failures += geom_sphere_sphere(rows, pair_i, pair_j, origin, rot, shape_id,
                                            semi_axes, blockiness, r_bound, path, hist, tol,
-                                           max_iter,
-                                           touch, overlap, normal, point, status, iters)
+                                           max_iter, touch, overlap, normal, point, status,
+                                           iters)
         elif klass == POLYSQ:
             failures += geom_polysq_polysq(rows, pair_i, pair_j, origin, rot, shape_id,
                                            semi_axes, blockiness, r_bound, path, hist, tol,
-                                           max_iter,
-                                           touch, overlap, normal, point, status, iters)
+                                           max_iter, touch, overlap, normal, point, status,
+                                           iters)
         else:
             failures += geom_sq_sq(rows, pair_i, pair_j, origin, rot, shape_id, semi_axes,
                                    blockiness, r_bound, path, hist, tol, max_iter, touch,

@@ -20,6 +20,7 @@ from polysq_cli.kernels.geom_pairs import geom_polysq_polysq, geom_sq_sq
 from polysq_cli.kernels.pose import pose_path
 from polysq_cli.kernels.quat import quat_mul, quat_to_rot
 from polysq_cli.state.shapes import Shapes
+from tests.kernels.test_contact import run_kernel
 
 D = 0.005
 SHAPES = {
@@ -74,16 +75,9 @@ def test_the_path_grows_by_the_pose_distance_and_a_jump_where_unknown():
     assert np.all(path >= again) and np.all(path - again < 1e-15)
 
 
-def call(kernel, table, origin, rots, path, hist, pair_i, pair_j):
-    n = pair_i.size
-    out = dict(touch=np.zeros(n, bool), overlap=np.zeros(n), normal=np.zeros((n, 3)),
-               point=np.zeros((n, 3)), status=np.zeros(n, np.int64), iters=np.zeros(n, np.int64))
-    kernel(np.arange(n, dtype=np.int64), pair_i, pair_j, origin, rots,
-           np.zeros(origin.shape[0], np.int64), table.semi_axes, table.blockiness,
-           table.r_bound, path, hist, 1e-12, 50, out["touch"], out["overlap"], out["normal"],
-           out["point"], out["status"], out["iters"])
-    out["hist"] = hist
-    return out
+def call(kernel, shape, origin, rots, path, hist, pair_i, pair_j):
+    """One body shape for all particles; the kernel's outputs (``run_kernel``)."""
+    return run_kernel(kernel, [shape], origin, rots, list(zip(pair_i, pair_j)), hist, path=path)
 
 
 @pytest.mark.parametrize("name", sorted(SHAPES))
@@ -109,7 +103,7 @@ def test_certified_pairs_are_apart_after_random_motions(name):
     rots = np.array([rot(q) for q in quats])
     path = np.zeros(n)
     hist = np.zeros((pairs, N_HIST))
-    call(kernel, table, origin, rots, path, hist, pair_i, pair_j)
+    call(kernel, shape, origin, rots, path, hist, pair_i, pair_j)
     held = hist[:, H_SEP] > 0.0
     assert held.sum() >= 0.1 * pairs, held.sum()
     # Move every body: a translation and a rotation with a random share of the slack each.
@@ -127,9 +121,9 @@ def test_certified_pairs_are_apart_after_random_motions(name):
     pose_path(origin2, rots2, np.zeros(n, np.int64), table.r_bound, path, ref_o, ref_r)
     certified = hist[:, H_SEP] > path[pair_i] + path[pair_j]
     assert 0 < certified.sum() < held.sum()  # both kinds occur
-    with_cert = call(kernel, table, origin2, rots2, path, hist.copy(), pair_i, pair_j)
+    with_cert = call(kernel, shape, origin2, rots2, path, hist.copy(), pair_i, pair_j)
     expected_hist = hist.copy()
-    full = call(kernel, table, origin2, rots2, np.full(n, np.nan), hist.copy(), pair_i, pair_j)
+    full = call(kernel, shape, origin2, rots2, np.full(n, np.nan), hist.copy(), pair_i, pair_j)
     assert not full["touch"][certified].any()
     assert full["touch"][held & ~certified].any()  # some moved past their slack into contact
     assert np.array_equal(with_cert["touch"], full["touch"])
@@ -169,8 +163,8 @@ def test_a_pair_driven_into_contact_is_never_hidden(name):
         rots = np.array([rot(q) for q in quats])
         pose_path(origin, rots, np.zeros(2, np.int64), table.r_bound, path, ref_o, ref_r)
         used += bool(h_cert[0, H_SEP] > path.sum())
-        a = call(kernel, table, origin, rots, path, h_cert, pair_i, pair_j)
-        b = call(kernel, table, origin, rots, np.full(2, np.nan), h_full, pair_i, pair_j)
+        a = call(kernel, shape, origin, rots, path, h_cert, pair_i, pair_j)
+        b = call(kernel, shape, origin, rots, np.full(2, np.nan), h_full, pair_i, pair_j)
         assert a["touch"][0] == b["touch"][0], k
         touched += bool(a["touch"][0])
         assert math.isclose(a["overlap"][0], b["overlap"][0], rel_tol=1e-9, abs_tol=1e-18), k

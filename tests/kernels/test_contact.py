@@ -25,8 +25,9 @@ def make_rng(*key):
     return np.random.default_rng(zlib.crc32(repr(key).encode()))  # volume-equivalent diameter, m
 
 
-def run_kernel(kernel, shapes, origins, rots, pairs, hist=None, tol=1e-12):
-    """Call a pair-class kernel on explicit bodies; returns dict of outputs."""
+def run_kernel(kernel, shapes, origins, rots, pairs, hist=None, tol=1e-12, path=None):
+    """Call a pair-class kernel on explicit bodies; returns dict of outputs. ``path``: the
+    particles' paths of the separation certificates (default NaN: none)."""
     table = Shapes.from_shapes(shapes)
     n = len(pairs)
     pair_i = np.array([p[0] for p in pairs], dtype=np.int64)
@@ -38,7 +39,7 @@ def run_kernel(kernel, shapes, origins, rots, pairs, hist=None, tol=1e-12):
                    np.asarray(rots, float).reshape(-1, 9), np.arange(len(shapes), dtype=np.int64)
                    if len(shapes) == len(origins) else np.zeros(len(origins), np.int64),
                    table.semi_axes, table.blockiness, table.r_bound,
-                   np.full(len(origins), np.nan), hist, tol, 50,
+                   np.full(len(origins), np.nan) if path is None else path, hist, tol, 50,
                    out["touch"], out["overlap"], out["normal"], out["point"], out["status"],
                    out["iters"])
     out["failures"] = fails

@@ -13,8 +13,9 @@ from __future__ import annotations
 import numpy as np
 
 from polysq_cli.engine.dispatch import PAIR_GEOMETRY, pair_class
+from polysq_cli.engine.forces import certificate_paths
 from polysq_cli.kernels.broadphase import build_pairs, needs_rebuild
-from polysq_cli.kernels.constants import H_SEP, N_HIST, SPHERE, ST_CONVERGED, ST_SEPARATED
+from polysq_cli.kernels.constants import N_HIST, ST_CONVERGED, ST_SEPARATED
 from polysq_cli.kernels.geom_mesh import mesh_contacts
 from polysq_cli.kernels.geom_wall import geom_planes
 from polysq_cli.kernels.history import carry_history
@@ -63,19 +64,13 @@ def forces(scene) -> dict:
 
 
 def _paths(scene):
-    """The particles' paths for the separation certificates, tracked as the engine does."""
-    c = scene.contacts
-    p = scene.particles
-    if not (scene.shapes.shape_class[p.shape_id] != SPHERE).any():
-        return np.zeros(0)
-    if c.path is None:
-        c.path = np.full(p.n, np.nan)
-        c.path_origin = np.full((p.n, 3), np.nan)
-        c.path_rot = np.full((p.n, 9), np.nan)
-        c.hist[:, H_SEP] = 0.0
-    pose_path(scene.origin, scene.rot, p.shape_id, scene.shapes.r_bound, c.path, c.path_origin,
-              c.path_rot)
-    return c.path
+    """The particles' paths for the separation certificates (the engine's arrays), advanced by
+    this step's poses."""
+    path, path_origin, path_rot = certificate_paths(scene)
+    if path.size:
+        pose_path(scene.origin, scene.rot, scene.particles.shape_id, scene.shapes.r_bound, path,
+                  path_origin, path_rot)
+    return path
 
 
 def _note(stats, ratios):
