@@ -132,6 +132,17 @@ def _separated(k, status, touch, overlap, iters, hist):
     hist[k, H_WARM] = 0.0
 
 
+@jit
+def sphere_gap(i, j, origin, shape_id, semi_axes):
+    """Centre line of spheres i and j: (dx, dy, dz) = O_j - O_i, its length d, radii r_i, r_j."""
+    ri = semi_axes[shape_id[i], 0]
+    rj = semi_axes[shape_id[j], 0]
+    dx = origin[j, 0] - origin[i, 0]
+    dy = origin[j, 1] - origin[i, 1]
+    dz = origin[j, 2] - origin[i, 2]
+    return dx, dy, dz, math.sqrt(dx * dx + dy * dy + dz * dz), ri, rj
+
+
 @jit(parallel=True)
 def geom_sphere_sphere(rows, pair_i, pair_j, origin, rot, shape_id, semi_axes, blockiness,
                        r_bound, path, hist, tol, max_iter, touch, overlap, normal, point, status,
@@ -142,12 +153,7 @@ def geom_sphere_sphere(rows, pair_i, pair_j, origin, rot, shape_id, semi_axes, b
         k = rows[m]
         i = pair_i[k]
         j = pair_j[k]
-        ri = semi_axes[shape_id[i], 0]
-        rj = semi_axes[shape_id[j], 0]
-        dx = origin[j, 0] - origin[i, 0]
-        dy = origin[j, 1] - origin[i, 1]
-        dz = origin[j, 2] - origin[i, 2]
-        d = math.sqrt(dx * dx + dy * dy + dz * dz)
+        dx, dy, dz, d, ri, rj = sphere_gap(i, j, origin, shape_id, semi_axes)
         if d >= ri + rj or d == 0.0:
             # Coincident centres have no normal; they never occur in a sane run and the
             # instability guard reports the overlap.

@@ -33,19 +33,19 @@ Statistics of the last step and sums over the call go to ``stats`` (int64, ``S_*
 ``fstats`` (float64, ``F_*``).
 """
 
-import numba
-
 from polysq_cli.kernels._jit import jit
 from polysq_cli.kernels.broadphase import needs_rebuild
 from polysq_cli.kernels.constants import ELLIPSOID, POLYSQ, SPHERE, SQ, ST_SEPARATED
 from polysq_cli.kernels.geom_mesh import geom_mesh
 from polysq_cli.kernels.geom_pairs import geom_polysq_polysq, geom_sphere_sphere, geom_sq_sq
 from polysq_cli.kernels.geom_wall import geom_planes
+from polysq_cli.kernels.halves import reduce_pairs_split
 from polysq_cli.kernels.history import carry_history
 from polysq_cli.kernels.integrate import (angular_velocity, integrate_first_half,
                                           integrate_second_half)
-from polysq_cli.kernels.law_hertz_mindlin import (add_pair_row, law_hertz_mindlin,
+from polysq_cli.kernels.law_hertz_mindlin import (law_hertz_mindlin,
                                                   law_hertz_mindlin_wall, reduce_wall_forces)
+from polysq_cli.kernels.pairs_sphere import sphere_pairs
 from polysq_cli.kernels.pose import geometric_pose, pose_path
 
 RUN_DONE = 0
@@ -136,69 +136,6 @@ def _mesh_geometry(part, shp, pose, mesh, mbuf, tol, max_iter):
     return count, n_failed[0]
 
 
-@jit
-def _reduce_pairs(k0, k1, pair_i, pair_j, touch, iters, overlap, r_eq, force, torque_i,
-                  torque_j, force_total, torque_total):
-    """Rows k0 .. k1 - 1 after the law: ``reduce_forces`` over the touching ones in ascending
-    order into force_total / torque_total, the number of contacts, the Newton iterations and
-    the largest overlap ratio. Returns (contacts, iterations, largest ratio, its row or -1)."""
-    n_iter = 0
-    c = 0
-    best = -1.0
-    worst = -1
-    for k in range(k0, k1):
-        n_iter += iters[k]
-        if not touch[k]:
-            continue
-        c += 1
-        add_pair_row(k, pair_i, pair_j, force, torque_i, torque_j, force_total, torque_total)
-        ratio = overlap[k] / min(r_eq[pair_i[k]], r_eq[pair_j[k]])
-        if ratio > best:
-            best = ratio
-            worst = k
-    return c, n_iter, best, worst
-
-
-@jit(parallel=True)
-def _reduce_pairs_split(pair_i, pair_j, touch, iters, overlap, r_eq, force, torque_i, torque_j,
-                        force_total, torque_total, spare_force, spare_torque, part_stats):
-    """``_reduce_pairs`` over the two halves of the rows in parallel: the first adds into
-    force_total / torque_total, the second into spare_force / spare_torque (>= N rows), which
-    are then added to the totals. The halves, not the threads, fix the order of every sum, so
-    the result is the same on any number of threads (not bit for bit the serial loop's).
-    part_stats (2, 4) gets each half's counters; returns the combined (contacts, iterations,
-    largest ratio, its row or -1; the first row on ties)."""
-    m = pair_i.shape[0]
-    n = force_total.shape[0]
-    half = m // 2
-    for q in numba.prange(2):
-        if q == 0:
-            c, it, best, worst = _reduce_pairs(0, half, pair_i, pair_j, touch, iters, overlap,
-                                               r_eq, force, torque_i, torque_j, force_total,
-                                               torque_total)
-        else:
-            spare_force[:n, :] = 0.0
-            spare_torque[:n, :] = 0.0
-            c, it, best, worst = _reduce_pairs(half, m, pair_i, pair_j, touch, iters, overlap,
-                                               r_eq, force, torque_i, torque_j, spare_force,
-                                               spare_torque)
-        part_stats[q, 0] = c
-        part_stats[q, 1] = it
-        part_stats[q, 2] = best
-        part_stats[q, 3] = worst
-    for p in numba.prange(n):
-        for d in range(3):
-            force_total[p, d] += spare_force[p, d]
-            torque_total[p, d] += spare_torque[p, d]
-    worst = int(part_stats[0, 3])
-    best = part_stats[0, 2]
-    if part_stats[1, 2] > best:
-        best = part_stats[1, 2]
-        worst = int(part_stats[1, 3])
-    return (int(part_stats[0, 0] + part_stats[1, 0]), int(part_stats[0, 1] + part_stats[1, 1]),
-            best, worst)
-
-
 @jit(refcounted=True)
 def _pairs(part, shp, pose, pairs, pscr, pair_params, tol, max_iter, dt, stats, fstats):
     """Particle-particle contacts: geometry per pair class, law, reduction in two fixed halves
@@ -217,6 +154,17 @@ def _pairs(part, shp, pose, pairs, pscr, pair_params, tol, max_iter, dt, stats, 
             touch[k] = False
             iters[k] = 0
             status[k] = ST_SEPARATED
+    if class_start[1] == class_start[4]:
+        # Sphere pairs only: one fused pass (pairs_sphere).
+        c, sliding, best, worst = sphere_pairs(
+            law_rows, pair_i, pair_j, origin, shape_id, semi_axes, pos, vel, omega, quat, mass,
+            inertia, r_eq, material_id, pair_params, hist, dt, touch, overlap, status, iters,
+            force_total, torque_total, spare_force, spare_torque, part_stats)
+        if worst >= 0:
+            _note(stats, fstats, best, pair_i[worst], pair_j[worst], WORST_PAIR, -1)
+        stats[S_SLIDING] += sliding
+        stats[S_CONTACTS] += c
+        return
     failures = 0
     for klass in (SPHERE, ELLIPSOID, SQ, POLYSQ):
         rows = class_rows[class_start[klass]:class_start[klass + 1]]
@@ -241,7 +189,7 @@ def _pairs(part, shp, pose, pairs, pscr, pair_params, tol, max_iter, dt, stats, 
                                           pos, vel, omega, quat, mass, inertia, r_eq,
                                           material_id, pair_params, hist, dt, force, torque_i,
                                           torque_j)
-    c, n_iter, best, worst = _reduce_pairs_split(pair_i, pair_j, touch, iters, overlap, r_eq,
+    c, n_iter, best, worst = reduce_pairs_split(pair_i, pair_j, touch, iters, overlap, r_eq,
                                                  force, torque_i, torque_j, force_total,
                                                  torque_total, spare_force, spare_torque,
                                                  part_stats)

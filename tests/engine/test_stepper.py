@@ -52,8 +52,8 @@ def lattice(scene, n, lo, hi, rng, speed=0.3):
     assert k == n, "box too small for the particles"
 
 
-def mixed_box(n=48, seed=1):
-    shapes = [Shape.preset(s, d_eq=D) for s in SHAPES]
+def mixed_box(n=48, seed=1, kinds=SHAPES):
+    shapes = [Shape.preset(s, d_eq=D) for s in kinds]
     half = 0.008
     planes = Planes.of([(0, 0, 0), (-half, 0, 0), (half, 0, 0), (0, -half, 0), (0, half, 0)],
                        [(0, 0, 1), (1, 0, 0), (-1, 0, 0), (0, 1, 0), (0, -1, 0)])
@@ -64,14 +64,14 @@ def mixed_box(n=48, seed=1):
     return scene
 
 
-def hopper_scene(n=40, seed=2):
+def hopper_scene(n=40, seed=2, kinds=("sphere", "cube")):
     geometry = Geometry(container=Container(length=0.024, width=0.024, height=0.03),
                         hopper=Hopper(base_angle_deg=45.0, orifice_length=0.012,
                                       orifice_width=0.012), gate=Gate(enabled=True))
-    shapes = [Shape.preset("sphere", d_eq=D), Shape.preset("cube", d_eq=D)]
+    shapes = [Shape.preset(s, d_eq=D) for s in kinds]
     rng = np.random.default_rng(seed)
     scene = Scene.build(shapes, [MAT], n, dt=DT, gravity=(0, 0, -98.1),
-                        shape_of=rng.integers(0, 2, n))
+                        shape_of=rng.integers(0, len(shapes), n))
     scene.walls = build_walls(geometry)
     lo = scene.walls.vertices.min(axis=0)
     hi = scene.walls.vertices.max(axis=0)
@@ -138,6 +138,21 @@ def test_mixed_classes_in_a_plane_box_match_the_python_step():
     assert fused.particles.pos[:, 2].min() > -0.001  # stayed in the box
 
 
+def test_spheres_only_take_the_fused_pass_and_match_the_python_step():
+    """Sphere rows only: geometry, law and reduction in one pass (kernels.pairs_sphere), also
+    with removed particles, whose rows split the halves unevenly."""
+    scene = mixed_box(n=60, seed=3, kinds=("sphere",))
+
+    def remove_some(k, sc):
+        if k == 2:
+            sc.particles.status[[0, 1, 2, 40]] = DISCHARGED
+
+    fused, seen = run_both(scene, [1, 150, 400, 449], remove_some)
+    assert seen > 0 and fused.contacts.rebuilds >= 2
+    # The fused pass leaves the general path's per-row normals unwritten.
+    assert not fused.scratch["normal"].any()
+
+
 def test_hopper_mesh_with_the_gate_removed_matches_the_python_step():
     scene = hopper_scene()
 
@@ -173,10 +188,11 @@ def test_steps_one_at_a_time_equal_one_call_and_the_overlap_stop():
 
 
 @pytest.mark.parametrize("threads", [1, 2])
-def test_thread_count_does_not_change_the_result(threads):
+@pytest.mark.parametrize("kinds", [("sphere", "cube"), ("sphere",)])
+def test_thread_count_does_not_change_the_result(threads, kinds):
     import numba
 
-    scene = hopper_scene(seed=4)
+    scene = hopper_scene(seed=4, kinds=kinds)
     ref = copy.deepcopy(scene)
     compute_forces(ref)
     advance(ref, 400)
