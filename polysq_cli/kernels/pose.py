@@ -15,15 +15,27 @@ from polysq_cli.kernels.finite import finite
 from polysq_cli.kernels.quat import quat_to_rot, rot_apply, rot_mul_t
 
 
-@jit
+@jit(inline="always")
 def _pose(k, pos, quat, shape_id, centroid, q_principal):
-    """Geometric origin (3-tuple) and shape-frame rotation (9-tuple) of particle k."""
+    """Geometric origin (3-tuple) and shape-frame rotation (9-tuple) of particle k.
+
+    Shapes whose principal axes are the shape axes (V_P = I: spheres, symmetric superquadrics)
+    skip the product A_P V_P^T, and those with the centroid at the origin the offset; both
+    give what the products would (x * 1 + y * 0 + z * 0 = x). (One return statement: numba
+    compiled this function about 3 times slower with two.)"""
     s = shape_id[k]
-    AP = quat_to_rot(quat[k, 0], quat[k, 1], quat[k, 2], quat[k, 3])
-    VP = quat_to_rot(q_principal[s, 0], q_principal[s, 1], q_principal[s, 2], q_principal[s, 3])
-    A = rot_mul_t(AP, VP)
-    cx, cy, cz = rot_apply(A, centroid[s, 0], centroid[s, 1], centroid[s, 2])
-    return (pos[k, 0] - cx, pos[k, 1] - cy, pos[k, 2] - cz), A
+    A = quat_to_rot(quat[k, 0], quat[k, 1], quat[k, 2], quat[k, 3])
+    qw, qx, qy, qz = q_principal[s, 0], q_principal[s, 1], q_principal[s, 2], q_principal[s, 3]
+    if not (qw == 1.0 and qx == 0.0 and qy == 0.0 and qz == 0.0):
+        A = rot_mul_t(A, quat_to_rot(qw, qx, qy, qz))
+    c0, c1, c2 = centroid[s, 0], centroid[s, 1], centroid[s, 2]
+    ox, oy, oz = pos[k, 0], pos[k, 1], pos[k, 2]
+    if not (c0 == 0.0 and c1 == 0.0 and c2 == 0.0):
+        cx, cy, cz = rot_apply(A, c0, c1, c2)
+        ox -= cx
+        oy -= cy
+        oz -= cz
+    return (ox, oy, oz), A
 
 
 @jit(parallel=True)
