@@ -3,6 +3,11 @@
 ``cache=True`` keeps compiled kernels between processes. fastmath is enabled without ``nnan`` and
 ``ninf`` because the Newton solvers test their iterates for NaN and Inf.
 
+``error_model="numpy"``: a division by zero gives inf or NaN (integer: 0) as in numpy, which the
+kernels and the instability guard test for, instead of numba's default of a Python
+ZeroDivisionError. The default compiles a zero test and a raise into every division: a branch
+per division, and a loop holding one is never vectorised by LLVM.
+
 Reference counting. numba counts references to every array a function holds (its runtime,
 NRT): an atomic increment and decrement per array argument and alias, at every call that LLVM
 does not inline. Kernels only read and write the arrays they are given, so for them the count
@@ -25,7 +30,7 @@ def jit(func=None, *, refcounted=None, **kwargs):
     ``refcounted``: keep numba's reference counting (module docstring); default True for
     ``parallel=True`` kernels and False for the others.
     """
-    options = {"cache": True, "fastmath": FASTMATH, "nogil": True}
+    options = {"cache": True, "fastmath": FASTMATH, "nogil": True, "error_model": "numpy"}
     options.update(kwargs)
     if refcounted is None:
         refcounted = bool(options.get("parallel", False))

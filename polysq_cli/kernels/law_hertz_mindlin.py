@@ -204,6 +204,227 @@ def hertz_mindlin(delta, n, v_rel, w_rel, m_eff, m_damp, r_eff, r_i, r_j, e_star
     return force, (mix, miy, miz), (mjx, mjy, mjz), (sx, sy, sz), sliding
 
 
+# A block of contacts for ``hertz_mindlin_block``: LAW_BLOCK contacts, one column of LAW_BLOCK
+# doubles per quantity (structure of arrays in one flat array, so that the column offsets are
+# compile-time constants and LLVM can vectorise the law across the contacts of a block).
+LAW_BLOCK = 64
+B_DELTA = 0
+B_NX = 1  # unit normal, 3 columns
+B_VX = 4  # velocity of j relative to i at the contact point, 3 columns
+B_SX = 7  # tangential spring: the previous one in, the new one out, 3 columns
+B_M_EFF = 10
+B_M_DAMP = 11
+B_R_EFF = 12
+B_E_STAR = 13
+B_MU_S = 14
+B_C_N = 15
+B_C_T = 16
+B_NU = 17
+B_TENSION = 18  # 1.0: allow tension
+B_FX = 19  # out: force on j, 3 columns
+B_FN = 22  # out: the (clipped) total normal force
+B_SLIDING = 23  # out: 1.0 when the Coulomb limit is active
+# Read by ``block_result`` only:
+B_ROW = 24  # the contact row k (exact as a double)
+B_PX = 25  # contact point, 3 columns
+B_MU_R = 28
+B_ROLL_SPRING = 29  # 1.0: the pair's rolling spring (P_ROLL_SPRING)
+B_COLUMNS = 30
+
+
+@jit
+def hertz_mindlin_block(blk, cnt, dt):
+    """``hertz_mindlin`` for the first ``cnt`` contacts of a block (columns B_*, rolling torque
+    excluded: it needs only B_FN), every branch written as a selection so that the loop is
+    vectorised. Same formulas, same cases; the results agree with ``hertz_mindlin`` to
+    round-off (the vector code may contract and order products differently).
+
+    blk : (B_COLUMNS * LAW_BLOCK,) float64, column c of contact t at c * LAW_BLOCK + t; inputs
+    read, B_SX..B_SX+2 replaced by the new spring, B_FX.., B_FN, B_SLIDING written. Every
+    contact of the block must have a positive overlap. dt : time step (s).
+    """
+    for t in range(cnt):
+        delta = blk[B_DELTA * LAW_BLOCK + t]
+        nx = blk[B_NX * LAW_BLOCK + t]
+        ny = blk[(B_NX + 1) * LAW_BLOCK + t]
+        nz = blk[(B_NX + 2) * LAW_BLOCK + t]
+        vx = blk[B_VX * LAW_BLOCK + t]
+        vy = blk[(B_VX + 1) * LAW_BLOCK + t]
+        vz = blk[(B_VX + 2) * LAW_BLOCK + t]
+        sx = blk[B_SX * LAW_BLOCK + t]
+        sy = blk[(B_SX + 1) * LAW_BLOCK + t]
+        sz = blk[(B_SX + 2) * LAW_BLOCK + t]
+        m_eff = blk[B_M_EFF * LAW_BLOCK + t]
+        m_damp = blk[B_M_DAMP * LAW_BLOCK + t]
+        r_eff = blk[B_R_EFF * LAW_BLOCK + t]
+        e_star = blk[B_E_STAR * LAW_BLOCK + t]
+        mu_s = blk[B_MU_S * LAW_BLOCK + t]
+        c_n = blk[B_C_N * LAW_BLOCK + t]
+        c_t = blk[B_C_T * LAW_BLOCK + t]
+        nu = blk[B_NU * LAW_BLOCK + t]
+        tension = blk[B_TENSION * LAW_BLOCK + t] > 0.5
+
+        v_n = vx * nx + vy * ny + vz * nz
+        root_rd = math.sqrt(r_eff * delta)
+        fn_e = (4.0 / 3.0) * e_star * root_rd * delta
+        fn = fn_e - c_n * math.sqrt(8.0 * m_damp * e_star * root_rd) * v_n
+        fn = 0.0 if (fn < 0.0) & (not tension) else fn  # a NaN stays NaN (the guard)
+
+        vtx = vx - v_n * nx
+        vty = vy - v_n * ny
+        vtz = vz - v_n * nz
+        old2 = sx * sx + sy * sy + sz * sz
+        s_n = sx * nx + sy * ny + sz * nz
+        px = sx - s_n * nx
+        py = sy - s_n * ny
+        pz = sz - s_n * nz
+        proj2 = px * px + py * py + pz * pz
+        keep = (old2 > 0.0) & (proj2 > _PROJ_MIN2 * old2)
+        scale = math.sqrt(old2 / proj2) if keep else 0.0
+        sx = px * scale + vtx * dt
+        sy = py * scale + vty * dt
+        sz = pz * scale + vtz * dt
+
+        den = 2.0 * (1.0 - nu)
+        tan_max = mu_s * (2.0 - nu) / den * delta
+        tangential = (mu_s > 0.0) & (den > 0.0) & (tan_max > 0.0) & (tan_max < math.inf)
+        length = math.sqrt(sx * sx + sy * sy + sz * sz)
+        slides = length >= tan_max
+        inv_len = 1.0 / length if length > 0.0 else 0.0
+        f_max = mu_s * fn_e
+        # Sticking: the Mindlin spring and the damping, capped at mu_s F_n^e when damped.
+        rest = 1.0 - length / tan_max
+        rest = rest if rest > 0.0 else 0.0
+        root_rest = math.sqrt(rest)
+        fe = f_max * (1.0 - rest * root_rest) * inv_len
+        gt = c_t * math.sqrt(6.0 * mu_s * m_eff * fn_e * root_rest / tan_max)
+        gt = gt if c_t > 0.0 else 0.0
+        ftx = -fe * sx - gt * vtx
+        fty = -fe * sy - gt * vty
+        ftz = -fe * sz - gt * vtz
+        ft2 = ftx * ftx + fty * fty + ftz * ftz
+        capped = (c_t > 0.0) & (ft2 > f_max * f_max)
+        cap = f_max / math.sqrt(ft2) if capped else 1.0
+        # Sliding: mu_s F_n^e against the spring, which is truncated to delta_t,max.
+        slide_f = -f_max * inv_len
+        trunc = tan_max * inv_len if slides else 1.0
+        # No tangential force (mu_s = 0): zeros, selected (the values above may be inf or NaN).
+        ftx = (slide_f * sx if slides else ftx * cap) if tangential else 0.0
+        fty = (slide_f * sy if slides else fty * cap) if tangential else 0.0
+        ftz = (slide_f * sz if slides else ftz * cap) if tangential else 0.0
+        blk[B_SX * LAW_BLOCK + t] = sx * trunc if tangential else 0.0
+        blk[(B_SX + 1) * LAW_BLOCK + t] = sy * trunc if tangential else 0.0
+        blk[(B_SX + 2) * LAW_BLOCK + t] = sz * trunc if tangential else 0.0
+        blk[B_FX * LAW_BLOCK + t] = fn * nx + ftx
+        blk[(B_FX + 1) * LAW_BLOCK + t] = fn * ny + fty
+        blk[(B_FX + 2) * LAW_BLOCK + t] = fn * nz + ftz
+        blk[B_FN * LAW_BLOCK + t] = fn
+        blk[B_SLIDING * LAW_BLOCK + t] = 1.0 if tangential & (slides | capped) else 0.0
+
+
+@jit(inline="always")
+def block_gather(blk, t, k, i, j, delta, nx, ny, nz, px, py, pz, pos, vel, omega, quat, mass,
+                 inertia, r_eq, material_id, pair_params, hist):
+    """Slot t of a block: the inputs of touching particle-particle row k (overlap delta > 0,
+    normal n from i to j, contact point p), as ``pair_law_row`` would pass them."""
+    vix, viy, viz = _point_velocity(vel, omega, pos, i, px, py, pz)
+    vjx, vjy, vjz = _point_velocity(vel, omega, pos, j, px, py, pz)
+    ri = r_eq[i]
+    rj = r_eq[j]
+    mi = mass[i]
+    mj = mass[j]
+    e_star, mu_s, mu_r, c_n, c_t, nu, tension, cmass, roll = _params(
+        pair_params, material_id[i], material_id[j])
+    m_red = mi * mj / (mi + mj)
+    m_damp = m_red
+    if cmass:
+        m_damp = 1.0 / (_body_point_mass(pos, quat, inertia, mass, i, px, py, pz, nx, ny, nz)
+                        + _body_point_mass(pos, quat, inertia, mass, j, px, py, pz, nx, ny, nz))
+    blk[B_DELTA * LAW_BLOCK + t] = delta
+    blk[B_NX * LAW_BLOCK + t] = nx
+    blk[(B_NX + 1) * LAW_BLOCK + t] = ny
+    blk[(B_NX + 2) * LAW_BLOCK + t] = nz
+    blk[B_VX * LAW_BLOCK + t] = vjx - vix
+    blk[(B_VX + 1) * LAW_BLOCK + t] = vjy - viy
+    blk[(B_VX + 2) * LAW_BLOCK + t] = vjz - viz
+    blk[B_SX * LAW_BLOCK + t] = hist[k, H_SHEAR_X]
+    blk[(B_SX + 1) * LAW_BLOCK + t] = hist[k, H_SHEAR_Y]
+    blk[(B_SX + 2) * LAW_BLOCK + t] = hist[k, H_SHEAR_Z]
+    blk[B_M_EFF * LAW_BLOCK + t] = m_red
+    blk[B_M_DAMP * LAW_BLOCK + t] = m_damp
+    blk[B_R_EFF * LAW_BLOCK + t] = ri * rj / (ri + rj)
+    blk[B_E_STAR * LAW_BLOCK + t] = e_star
+    blk[B_MU_S * LAW_BLOCK + t] = mu_s
+    blk[B_C_N * LAW_BLOCK + t] = c_n
+    blk[B_C_T * LAW_BLOCK + t] = c_t
+    blk[B_NU * LAW_BLOCK + t] = nu
+    blk[B_TENSION * LAW_BLOCK + t] = 1.0 if tension else 0.0
+    blk[B_ROW * LAW_BLOCK + t] = k
+    blk[B_PX * LAW_BLOCK + t] = px
+    blk[(B_PX + 1) * LAW_BLOCK + t] = py
+    blk[(B_PX + 2) * LAW_BLOCK + t] = pz
+    blk[B_MU_R * LAW_BLOCK + t] = mu_r
+    blk[B_ROLL_SPRING * LAW_BLOCK + t] = 1.0 if roll else 0.0
+
+
+@jit(inline="always")
+def block_result(blk, t, pair_i, pair_j, pos, omega, r_eq, hist, dt):
+    """Slot t of a block after ``hertz_mindlin_block``: its springs stored in hist (the
+    rolling spring updated where the pair has one), and (k, i, j, force on j, torque on i,
+    torque on j, sliding) returned, the torques about the mass centres with the rolling torque
+    (Table 1's constant torque or the spring's) included, as ``pair_law_row`` returns them."""
+    k = int(blk[B_ROW * LAW_BLOCK + t])
+    i = pair_i[k]
+    j = pair_j[k]
+    f = (blk[B_FX * LAW_BLOCK + t], blk[(B_FX + 1) * LAW_BLOCK + t],
+         blk[(B_FX + 2) * LAW_BLOCK + t])
+    hist[k, H_SHEAR_X] = blk[B_SX * LAW_BLOCK + t]
+    hist[k, H_SHEAR_Y] = blk[(B_SX + 1) * LAW_BLOCK + t]
+    hist[k, H_SHEAR_Z] = blk[(B_SX + 2) * LAW_BLOCK + t]
+    px = blk[B_PX * LAW_BLOCK + t]
+    py = blk[(B_PX + 1) * LAW_BLOCK + t]
+    pz = blk[(B_PX + 2) * LAW_BLOCK + t]
+    mu_r = blk[B_MU_R * LAW_BLOCK + t]
+    mix = 0.0
+    miy = 0.0
+    miz = 0.0
+    mjx = 0.0
+    mjy = 0.0
+    mjz = 0.0
+    if mu_r > 0.0:
+        ri = r_eq[i]
+        rj = r_eq[j]
+        w_rel = (omega[i, 0] - omega[j, 0], omega[i, 1] - omega[j, 1], omega[i, 2] - omega[j, 2])
+        if blk[B_ROLL_SPRING * LAW_BLOCK + t] > 0.5:
+            r_red = blk[B_R_EFF * LAW_BLOCK + t]
+            n = (blk[B_NX * LAW_BLOCK + t], blk[(B_NX + 1) * LAW_BLOCK + t],
+                 blk[(B_NX + 2) * LAW_BLOCK + t])
+            mr = _rolling_row(k, hist, f, n, w_rel, blk[B_DELTA * LAW_BLOCK + t], r_red,
+                              blk[B_E_STAR * LAW_BLOCK + t], blk[B_NU * LAW_BLOCK + t], mu_r,
+                              dt)
+            mix = mr[0] * ri / r_red
+            miy = mr[1] * ri / r_red
+            miz = mr[2] * ri / r_red
+            mjx = -mr[0] * rj / r_red
+            mjy = -mr[1] * rj / r_red
+            mjz = -mr[2] * rj / r_red
+        else:
+            w_len = math.sqrt(w_rel[0] * w_rel[0] + w_rel[1] * w_rel[1] + w_rel[2] * w_rel[2])
+            if w_len > 0.0:
+                c = mu_r * abs(blk[B_FN * LAW_BLOCK + t]) / w_len
+                mix = -c * ri * w_rel[0]
+                miy = -c * ri * w_rel[1]
+                miz = -c * ri * w_rel[2]
+                mjx = c * rj * w_rel[0]
+                mjy = c * rj * w_rel[1]
+                mjz = c * rj * w_rel[2]
+    cx, cy, cz = _cross(px - pos[i, 0], py - pos[i, 1], pz - pos[i, 2], -f[0], -f[1], -f[2])
+    ti = (cx + mix, cy + miy, cz + miz)
+    cx, cy, cz = _cross(px - pos[j, 0], py - pos[j, 1], pz - pos[j, 2], f[0], f[1], f[2])
+    tj = (cx + mjx, cy + mjy, cz + mjz)
+    return k, i, j, f, ti, tj, blk[B_SLIDING * LAW_BLOCK + t] > 0.5
+
+
 @jit
 def rolling_spring(spring, w_rel, fn_abs, delta, r_eff, e_star, nu, mu_r, dt):
     """Elastic-plastic rolling spring (Ai et al. 2011 model C without its dashpot; LIGGGHTS

@@ -146,7 +146,7 @@ def _pairs(part, shp, pose, pairs, pscr, pair_params, tol, max_iter, dt, stats, 
     semi_axes, blockiness, r_bound = shp[1], shp[2], shp[3]
     pair_i, pair_j, hist, class_rows, class_start, law_rows, path, path_origin, path_rot = pairs
     touch, overlap, normal, point, status, iters, force, torque_i, torque_j, spare_force, \
-        spare_torque, part_stats = pscr
+        spare_torque, part_stats, law_block = pscr
     m = pair_i.shape[0]
     if class_rows.shape[0] < m:
         # Rows of removed particles are not evaluated: they must not count as touching.
@@ -159,7 +159,7 @@ def _pairs(part, shp, pose, pairs, pscr, pair_params, tol, max_iter, dt, stats, 
         c, sliding, best, worst = sphere_pairs(
             law_rows, pair_i, pair_j, origin, shape_id, semi_axes, pos, vel, omega, quat, mass,
             inertia, r_eq, material_id, pair_params, hist, dt, touch, overlap, status, iters,
-            force_total, torque_total, spare_force, spare_torque, part_stats)
+            force_total, torque_total, spare_force, spare_torque, part_stats, law_block)
         if worst >= 0:
             _note(stats, fstats, best, pair_i[worst], pair_j[worst], WORST_PAIR, -1)
         stats[S_SLIDING] += sliding

@@ -19,6 +19,7 @@ from polysq_cli.config.schema import Container, Gate, Geometry, Hopper
 from polysq_cli.engine.forces import advance, compute_forces
 from polysq_cli.engine.scene import MaterialSpec, Planes, Scene
 from polysq_cli.geometry.mesh import build_walls
+from polysq_cli.kernels.law_params import P_CONTACT_MASS
 from polysq_cli.pipeline.insertion import random_quaternions
 from polysq_cli.shapes import Shape
 from polysq_cli.state.particles import DISCHARGED
@@ -151,6 +152,28 @@ def test_spheres_only_take_the_fused_pass_and_match_the_python_step():
     assert seen > 0 and fused.contacts.rebuilds >= 2
     # The fused pass leaves the general path's per-row normals unwritten.
     assert not fused.scratch["normal"].any()
+
+
+@pytest.mark.parametrize("roll_spring", [False, True])
+def test_fused_spheres_with_rolling_friction_match_the_python_step(roll_spring):
+    """Rolling friction on the fused pass: Table 1's constant torque and the rolling spring,
+    with contact-point damping mass, over a short run of spinning spheres (the constant
+    torque's direction follows w_rel / |w_rel|, which a last-bit difference can turn round
+    near rest, so the run stops while the spins are large)."""
+    mat = MaterialSpec(2500.0, 5e8, 0.25, 0.4, 0.2, 0.3, restitution=0.5)
+    shapes = [Shape.preset("sphere", d_eq=D)]
+    half = 0.008
+    planes = Planes.of([(0, 0, 0), (-half, 0, 0), (half, 0, 0), (0, -half, 0), (0, half, 0)],
+                       [(0, 0, 1), (1, 0, 0), (-1, 0, 0), (0, 1, 0), (0, -1, 0)])
+    rng = np.random.default_rng(11)
+    scene = Scene.build(shapes, [mat], 48, dt=DT, gravity=(0, 0, -98.1), planes=planes,
+                        roll_spring=roll_spring)
+    scene.pair_params[..., P_CONTACT_MASS] = 1.0
+    lattice(scene, 48, (-half, -half, 0.0), (half, half, 0.05), rng, speed=0.5)
+    for p in range(48):  # close packed, so that they touch while still spinning
+        scene.particles.pos[p] *= 0.985
+    fused, seen = run_both(scene, [1, 40, 40])
+    assert seen > 0
 
 
 def test_hopper_mesh_with_the_gate_removed_matches_the_python_step():

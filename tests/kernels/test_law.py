@@ -584,3 +584,63 @@ def test_pair_param_row_layout_and_validation():
                 P_CONTACT_MASS, P_ROLL_SPRING}) == N_PARAMS
     with pytest.raises(ValueError):
         pair_param_row(1e8, -0.1, 0.0, 0.0, 0.0, 0.3)
+
+
+def test_block_law_equals_the_scalar_law_in_every_case():
+    """hertz_mindlin_block (the vectorised law of a block of contacts) against hertz_mindlin,
+    contact by contact, over random contacts that take every branch: sticking and sliding,
+    damped and undamped (C_t = 0, where no cap applies), no friction (mu_s = 0), zero springs,
+    springs along the normal (dropped), tension allowed or clipped."""
+    from polysq_cli.kernels import law_hertz_mindlin as L
+
+    B = L.LAW_BLOCK
+    rng = np.random.default_rng(1)
+    seen = {"sliding": 0, "capped": 0, "no friction": 0, "clipped": 0}
+    for trial in range(60):
+        n = B if trial % 3 else int(rng.integers(1, B))
+        cols = np.zeros((L.B_COLUMNS, B))
+        cols[L.B_DELTA, :n] = 10 ** rng.uniform(-8, -4, n)
+        nn = rng.normal(size=(3, n))
+        nn /= np.linalg.norm(nn, axis=0)
+        cols[L.B_NX:L.B_NX + 3, :n] = nn
+        cols[L.B_VX:L.B_VX + 3, :n] = rng.normal(size=(3, n)) * 10 ** rng.uniform(-4, 1, n)
+        spring = rng.normal(size=(3, n)) * 10 ** rng.uniform(-9, -4, n)
+        spring[:, rng.random(n) < 0.15] = 0.0
+        along = rng.random(n) < 0.1
+        spring[:, along] = nn[:, along] * 1e-6
+        cols[L.B_SX:L.B_SX + 3, :n] = spring
+        cols[L.B_M_EFF, :n] = 10 ** rng.uniform(-6, -3, n)
+        cols[L.B_M_DAMP, :n] = cols[L.B_M_EFF, :n] * rng.uniform(0.5, 1.0, n)
+        cols[L.B_R_EFF, :n] = 10 ** rng.uniform(-4, -2, n)
+        cols[L.B_E_STAR, :n] = 10 ** rng.uniform(6, 10, n)
+        cols[L.B_MU_S, :n] = np.where(rng.random(n) < 0.15, 0.0, rng.uniform(0, 1, n))
+        cols[L.B_C_N, :n] = rng.uniform(0, 1, n)
+        cols[L.B_C_T, :n] = np.where(rng.random(n) < 0.2, 0.0, rng.uniform(0, 1, n))
+        cols[L.B_NU, :n] = rng.uniform(0, 0.49, n)
+        cols[L.B_TENSION, :n] = (rng.random(n) < 0.3) * 1.0
+        dt = 10 ** rng.uniform(-7, -4)
+        blk = cols.ravel().copy()
+        L.hertz_mindlin_block(blk, n, dt)
+        out = blk.reshape(L.B_COLUMNS, B)
+        assert not out[L.B_FX:, n:].any()  # slots beyond cnt are not touched
+        for t in range(n):
+            c = cols[:, t]
+            f, _, _, s, sliding = hertz_mindlin(
+                c[L.B_DELTA], tuple(c[L.B_NX:L.B_NX + 3]), tuple(c[L.B_VX:L.B_VX + 3]),
+                (0.0, 0.0, 0.0), c[L.B_M_EFF], c[L.B_M_DAMP], c[L.B_R_EFF], 1.0, 1.0,
+                c[L.B_E_STAR], c[L.B_MU_S], 0.0, c[L.B_C_N], c[L.B_C_T], c[L.B_NU],
+                tuple(c[L.B_SX:L.B_SX + 3]), dt, c[L.B_TENSION] > 0.5)
+            f_scale = max(np.abs(f).max(), 1e-300)
+            assert np.allclose(out[L.B_FX:L.B_FX + 3, t], f, rtol=0, atol=1e-13 * f_scale)
+            s_scale = max(np.abs(s).max(), 1e-300)
+            assert np.allclose(out[L.B_SX:L.B_SX + 3, t], s, rtol=0, atol=1e-13 * s_scale)
+            fn = float(np.dot(f, c[L.B_NX:L.B_NX + 3]))  # the normal part of the force
+            assert out[L.B_FN, t] == pytest.approx(fn, rel=1e-12, abs=1e-13 * f_scale)
+            assert bool(out[L.B_SLIDING, t]) == sliding
+            seen["sliding"] += sliding
+            length = np.linalg.norm(s)
+            tan_max = c[L.B_MU_S] * (2 - c[L.B_NU]) / (2 * (1 - c[L.B_NU])) * c[L.B_DELTA]
+            seen["capped"] += sliding and length < tan_max * (1 - 1e-9)
+            seen["no friction"] += c[L.B_MU_S] == 0.0
+            seen["clipped"] += out[L.B_FN, t] == 0.0
+    assert all(v > 20 for v in seen.values()), seen
