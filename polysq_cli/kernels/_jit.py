@@ -12,7 +12,7 @@ Reference counting. numba counts references to every array a function holds (its
 NRT): an atomic increment and decrement per array argument and alias, at every call that LLVM
 does not inline. Kernels only read and write the arrays they are given, so for them the count
 is pure cost, and it is large where a hot loop calls a big helper with many arrays: a
-particle's mesh rows (``geom_mesh._particle_rows``, 30 arrays) paid about 290 ns per call in
+particle's mesh rows (``geom_mesh._particle_range``, 30 arrays) paid about 290 ns per call in
 reference counts alone, and two threads counting the same arrays contend for their cache lines.
 Serial kernels are therefore compiled without it (numba's ``_nrt=False``); such a kernel cannot
 allocate arrays, which the compiler reports. Parallel kernels keep it (their scheduling

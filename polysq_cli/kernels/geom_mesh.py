@@ -123,7 +123,7 @@ def _unit_cross(ax, ay, az, bx, by, bz):
     return cx / m, cy / m, cz / m
 
 
-@jit
+@jit(inline="always")
 def _edge_out(vertices, triangles, normals, t, k):
     """Start P_k (3) and unit in-plane normal m_k (3) of local edge k of triangle t, pointing out
     of t (edge direction x n for the counter-clockwise winding)."""
@@ -135,14 +135,14 @@ def _edge_out(vertices, triangles, normals, t, k):
     return px, py, pz, mx, my, mz
 
 
-@jit
+@jit(inline="always")
 def _side(vertices, triangles, normals, t, k, x, y, z):
     """Side value s = m_k . (X - P_k) of the point X for local edge k of t (m; > 0 outside)."""
     px, py, pz, mx, my, mz = _edge_out(vertices, triangles, normals, t, k)
     return mx * (x - px) + my * (y - py) + mz * (z - pz)
 
 
-@jit
+@jit(inline="always")
 def _back_side(t, gx, gy, gz, vertices, triangles, normals, tri_active, edge_triangles,
                triangle_edges, edge_convex):
     """True when the particle is on the back of triangle t's sheet: its centroid G is behind
@@ -166,7 +166,7 @@ def _back_side(t, gx, gy, gz, vertices, triangles, normals, tri_active, edge_tri
     return True
 
 
-@jit
+@jit(inline="always")
 def _face_support(O, R, semi, n1, n2, sphere, G, vertices, triangles, normals, tri_active,
                   edge_triangles, triangle_edges, edge_convex, tri_region, t):
     """Deepest point against triangle t's plane from the particle's side of the sheet.
@@ -191,7 +191,7 @@ def _face_support(O, R, semi, n1, n2, sphere, G, vertices, triangles, normals, t
     return back, d, x, y, z
 
 
-@jit
+@jit(inline="always")
 def _local_edge(triangle_edges, t, e):
     for k in range(3):
         if triangle_edges[t, k] == e:
@@ -199,7 +199,7 @@ def _local_edge(triangle_edges, t, e):
     return -1
 
 
-@jit
+@jit(inline="always")
 def _local_vertex(triangles, t, v):
     for k in range(3):
         if triangles[t, k] == v:
@@ -207,7 +207,7 @@ def _local_vertex(triangles, t, v):
     return -1
 
 
-@jit
+@jit(inline="always")
 def _coplanar(e, edge_triangles, tri_active, normals, edge_convex, coplanar_cos):
     """True for a non-convex edge between two active, coplanar triangles (a quad diagonal)."""
     if edge_convex[e]:
@@ -261,7 +261,7 @@ def _fan(v, t, triangles, triangle_edges, edge_triangles, tri_active, normals, e
     return low, convex
 
 
-@jit
+@jit(inline="always")
 def _tangential_gap(vertices, normals, t, v, x, y, z):
     """Distance (m) from the foot of X on t's plane to vertex v."""
     dx = x - vertices[v, 0]
@@ -560,7 +560,7 @@ def _vertex_nearest(O, R, semi, n1, n2, Vx, Vy, Vz, scale, tol, max_iter):
 
 
 # ---------------------------------------------------------------------------- one particle
-@jit
+@jit(inline="always")
 def _find_row(cand_tri, c0, c1, t):
     for r in range(c0, c1):
         if cand_tri[r] == t:
@@ -568,80 +568,7 @@ def _find_row(cand_tri, c0, c1, t):
     return -1
 
 
-@jit
-def _particle_rows(k, c0, c1, cand_tri, origin, rot, shape_id, shape_class, semi_axes,
-                   blockiness, r_bound, centroid, vertices, triangles, normals, tri_active, edges,
-                   edge_triangles, triangle_edges, edge_convex, vertex_convex, edge_owner,
-                   vertex_owner, vertex_edge_start, vertex_edge, tri_region, coplanar_cos, tol,
-                   max_iter, face, slot):
-    """Face data and the contact slots of every candidate row c0 .. c1 - 1 of particle k.
-
-    Returns the number of solves that did not converge."""
-    s = shape_id[k]
-    O = (origin[k, 0], origin[k, 1], origin[k, 2])
-    R = (rot[k, 0], rot[k, 1], rot[k, 2], rot[k, 3], rot[k, 4], rot[k, 5], rot[k, 6], rot[k, 7],
-         rot[k, 8])
-    semi = (semi_axes[s, 0], semi_axes[s, 1], semi_axes[s, 2], semi_axes[s, 3], semi_axes[s, 4],
-            semi_axes[s, 5])
-    n1 = blockiness[s, 0]
-    n2 = blockiness[s, 1]
-    rb = r_bound[s]
-    sphere = shape_class[s] == SPHERE
-    cx, cy, cz = rot_apply(R, centroid[s, 0], centroid[s, 1], centroid[s, 2])
-    G = (O[0] + cx, O[1] + cy, O[2] + cz)
-    fails = 0
-    for r in range(c0, c1):
-        t = cand_tri[r]
-        for j in range(N_SLOTS):
-            slot[r, j, 0] = 0.0
-        face[r, 0] = -1.0
-        for j in range(1, N_FACE_VALUES):
-            face[r, j] = 0.0
-        if not tri_active[t]:
-            continue
-        i0 = triangles[t, 0]
-        dist = (normals[t, 0] * (O[0] - vertices[i0, 0]) + normals[t, 1] * (O[1] - vertices[i0, 1])
-                + normals[t, 2] * (O[2] - vertices[i0, 2]))
-        if abs(dist) >= rb:
-            continue
-        back, d, x, y, z = _face_support(O, R, semi, n1, n2, sphere, G, vertices, triangles,
-                                         normals, tri_active, edge_triangles, triangle_edges,
-                                         edge_convex, tri_region, t)
-        face[r, 0] = d
-        face[r, 1] = x
-        face[r, 2] = y
-        face[r, 3] = z
-        for kk in range(3):
-            face[r, 4 + kk] = _side(vertices, triangles, normals, t, kk, x, y, z)
-        face[r, 7] = 1.0 if back else 0.0
-    for r in range(c0, c1):
-        t = cand_tri[r]
-        if not tri_active[t]:
-            continue
-        sign = -1.0 if face[r, 7] > 0.5 else 1.0
-        if face[r, 0] > 0.0 and _face_claims(t, r, face, O, R, semi, n1, n2, sphere, G, rb,
-                                             vertices, triangles, normals, tri_active,
-                                             edge_triangles, triangle_edges, edge_convex,
-                                             tri_region, edge_owner, coplanar_cos):
-            _put(slot, r, 0, face[r, 0], sign * normals[t, 0], sign * normals[t, 1],
-                 sign * normals[t, 2], face[r, 1], face[r, 2], face[r, 3])
-        for kk in range(3):
-            e = triangle_edges[t, kk]
-            if edge_convex[e] and edge_owner[e] == t:
-                fails += _edge_row(r, t, kk, e, c0, c1, cand_tri, O, R, semi, n1, n2, sphere, G,
-                                   rb, vertices, triangles, normals, tri_active, edges,
-                                   edge_triangles, triangle_edges, edge_convex, tri_region, tol,
-                                   max_iter, face, slot)
-        for kk in range(3):
-            v = triangles[t, kk]
-            if vertex_convex[v] and vertex_owner[v] == t:
-                fails += _vertex_row(r, kk, v, O, R, semi, n1, n2, sphere, rb, vertices, edges,
-                                     edge_owner, vertex_edge_start, vertex_edge, tol, max_iter,
-                                     slot)
-    return fails
-
-
-@jit
+@jit(inline="always")
 def _put(slot, r, j, overlap, nx, ny, nz, px, py, pz):
     slot[r, j, 0] = overlap
     slot[r, j, 1] = nx
@@ -765,8 +692,9 @@ def _particle_range(k0, k1, cand_start, cand_tri, origin, rot, shape_id, shape_c
                     tri_active, edges, edge_triangles, triangle_edges, edge_convex,
                     vertex_convex, edge_owner, vertex_owner, vertex_edge_start, vertex_edge,
                     tri_region, coplanar_cos, tol, max_iter, face, slot):
-    """``_particle_rows`` of particles k0 .. k1 - 1 (no slots for inactive ones); returns the
-    number of solves that did not converge."""
+    """Face data and the contact slots of every candidate row of particles k0 .. k1 - 1 (no
+    slots for inactive ones); returns the number of solves that did not converge. (One loop:
+    a call per particle with these 30 arrays cost more than most of its rows.)"""
     fails = 0
     for k in range(k0, k1):
         c0 = cand_start[k]
@@ -778,12 +706,67 @@ def _particle_range(k0, k1, cand_start, cand_tri, origin, rot, shape_id, shape_c
                 for j in range(N_SLOTS):
                     slot[r, j, 0] = 0.0
             continue
-        fails += _particle_rows(k, c0, c1, cand_tri, origin, rot, shape_id, shape_class,
-                                semi_axes, blockiness, r_bound, centroid, vertices, triangles,
-                                normals, tri_active, edges, edge_triangles, triangle_edges,
-                                edge_convex, vertex_convex, edge_owner, vertex_owner,
-                                vertex_edge_start, vertex_edge, tri_region, coplanar_cos, tol,
-                                max_iter, face, slot)
+        s = shape_id[k]
+        O = (origin[k, 0], origin[k, 1], origin[k, 2])
+        R = (rot[k, 0], rot[k, 1], rot[k, 2], rot[k, 3], rot[k, 4], rot[k, 5], rot[k, 6],
+             rot[k, 7], rot[k, 8])
+        semi = (semi_axes[s, 0], semi_axes[s, 1], semi_axes[s, 2], semi_axes[s, 3],
+                semi_axes[s, 4], semi_axes[s, 5])
+        n1 = blockiness[s, 0]
+        n2 = blockiness[s, 1]
+        rb = r_bound[s]
+        sphere = shape_class[s] == SPHERE
+        cx, cy, cz = rot_apply(R, centroid[s, 0], centroid[s, 1], centroid[s, 2])
+        G = (O[0] + cx, O[1] + cy, O[2] + cz)
+        for r in range(c0, c1):
+            t = cand_tri[r]
+            for j in range(N_SLOTS):
+                slot[r, j, 0] = 0.0
+            face[r, 0] = -1.0
+            for j in range(1, N_FACE_VALUES):
+                face[r, j] = 0.0
+            if not tri_active[t]:
+                continue
+            i0 = triangles[t, 0]
+            dist = (normals[t, 0] * (O[0] - vertices[i0, 0])
+                    + normals[t, 1] * (O[1] - vertices[i0, 1])
+                    + normals[t, 2] * (O[2] - vertices[i0, 2]))
+            if abs(dist) >= rb:
+                continue
+            back, d, x, y, z = _face_support(O, R, semi, n1, n2, sphere, G, vertices,
+                                             triangles, normals, tri_active, edge_triangles,
+                                             triangle_edges, edge_convex, tri_region, t)
+            face[r, 0] = d
+            face[r, 1] = x
+            face[r, 2] = y
+            face[r, 3] = z
+            for kk in range(3):
+                face[r, 4 + kk] = _side(vertices, triangles, normals, t, kk, x, y, z)
+            face[r, 7] = 1.0 if back else 0.0
+        for r in range(c0, c1):
+            t = cand_tri[r]
+            if not tri_active[t]:
+                continue
+            sign = -1.0 if face[r, 7] > 0.5 else 1.0
+            if face[r, 0] > 0.0 and _face_claims(t, r, face, O, R, semi, n1, n2, sphere, G,
+                                                 rb, vertices, triangles, normals, tri_active,
+                                                 edge_triangles, triangle_edges, edge_convex,
+                                                 tri_region, edge_owner, coplanar_cos):
+                _put(slot, r, 0, face[r, 0], sign * normals[t, 0], sign * normals[t, 1],
+                     sign * normals[t, 2], face[r, 1], face[r, 2], face[r, 3])
+            for kk in range(3):
+                e = triangle_edges[t, kk]
+                if edge_convex[e] and edge_owner[e] == t:
+                    fails += _edge_row(r, t, kk, e, c0, c1, cand_tri, O, R, semi, n1, n2,
+                                       sphere, G, rb, vertices, triangles, normals, tri_active,
+                                       edges, edge_triangles, triangle_edges, edge_convex,
+                                       tri_region, tol, max_iter, face, slot)
+            for kk in range(3):
+                v = triangles[t, kk]
+                if vertex_convex[v] and vertex_owner[v] == t:
+                    fails += _vertex_row(r, kk, v, O, R, semi, n1, n2, sphere, rb, vertices,
+                                         edges, edge_owner, vertex_edge_start, vertex_edge, tol,
+                                         max_iter, slot)
     return fails
 
 
