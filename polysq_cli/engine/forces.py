@@ -26,6 +26,7 @@ from polysq_cli.kernels.geom_mesh import (N_FACE_VALUES, N_SLOT_VALUES, N_SLOTS,
                                           candidate_lists)
 from polysq_cli.kernels.history import carry_history
 from polysq_cli.kernels.law_hertz_mindlin import B_COLUMNS, LAW_BLOCK
+from polysq_cli.kernels.pair_rows import N_PART_STATS
 from polysq_cli.kernels.stepper import (F_MAX_RATIO, N_FSTATS, N_STATS, RUN_DONE, RUN_GROW_MESH,
                                         RUN_GROW_PLANES, RUN_OVERLAP, RUN_REBUILD, S_CONTACTS,
                                         S_FAILURES, S_ITERATIONS, S_SLIDING, S_STEPS,
@@ -232,10 +233,9 @@ class _Run:
         self.pscr = (_work(s, "touch", (m,), np.bool_), _work(s, "overlap", (m,)),
                      _work(s, "normal", (m, 3)), _work(s, "point", (m, 3)),
                      _work(s, "status", (m,), np.int64), _work(s, "iters", (m,), np.int64),
-                     _work(s, "force", (m, 3)), _work(s, "torque_i", (m, 3)),
-                     _work(s, "torque_j", (m, 3)),
                      _work(s, "reduce_spare_force", (n, 3)),
-                     _work(s, "reduce_spare_torque", (n, 3)), _work(s, "reduce_part_stats", (2, 4)),
+                     _work(s, "reduce_spare_torque", (n, 3)),
+                     _work(s, "reduce_part_stats", (2, N_PART_STATS)),
                      _work(s, "law_block", (2, B_COLUMNS * LAW_BLOCK)))
         self.mesh = _mesh_tuple(s) if self.has_mesh else _no_mesh()
         self._mesh_buffers()

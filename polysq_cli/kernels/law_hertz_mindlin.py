@@ -4,10 +4,18 @@ Source: the paper's Table 1, read as in PHYSICS.md §7 (dimensionally consistent
 scalar function ``hertz_mindlin`` evaluates one contact (tuples and scalars, no allocation, so it
 can later be compiled as a CUDA device function); the array kernels loop over contact rows:
 
-* ``law_hertz_mindlin``: particle-particle rows of the contact table,
+* ``law_hertz_mindlin``: particle-particle rows of the contact table, each row's force and
+  torques written out (the stepper's pair rows use the block law below, in ``pair_rows``; the
+  tests' step reference checks it against this kernel),
 * ``law_hertz_mindlin_wall``: particle-wall rows (the wall is body i, of infinite mass and radius),
 * ``reduce_forces`` / ``reduce_wall_forces``: per-contact results summed onto particles serially
   in row order, so the sums are deterministic.
+
+The block law: ``block_gather`` puts a touching row's inputs into a slot of a block of
+``LAW_BLOCK`` contacts (columns ``B_*``), ``hertz_mindlin_block`` evaluates a block with every
+branch of ``hertz_mindlin`` written as a selection (LLVM vectorises it, about 5 x faster per
+contact than the scalar function on this machine), and ``block_result`` stores a slot's springs
+and returns its force and torques.
 
 Conventions. n is the unit normal from body i to body j. v_rel is the velocity of j relative to i
 at the contact point, so v_n = v_rel . n > 0 means separating and delta_dot = -v_n. The force

@@ -39,13 +39,11 @@ from polysq_cli.kernels.constants import ELLIPSOID, POLYSQ, SPHERE, SQ, ST_SEPAR
 from polysq_cli.kernels.geom_mesh import geom_mesh
 from polysq_cli.kernels.geom_pairs import geom_polysq_polysq, geom_sphere_sphere, geom_sq_sq
 from polysq_cli.kernels.geom_wall import geom_planes
-from polysq_cli.kernels.halves import reduce_pairs_split
 from polysq_cli.kernels.history import carry_history
 from polysq_cli.kernels.integrate import (angular_velocity, integrate_first_half,
                                           integrate_second_half)
-from polysq_cli.kernels.law_hertz_mindlin import (law_hertz_mindlin,
-                                                  law_hertz_mindlin_wall, reduce_wall_forces)
-from polysq_cli.kernels.pairs_sphere import sphere_pairs
+from polysq_cli.kernels.law_hertz_mindlin import law_hertz_mindlin_wall, reduce_wall_forces
+from polysq_cli.kernels.pair_rows import pair_rows
 from polysq_cli.kernels.pose import geometric_pose, pose_path
 
 RUN_DONE = 0
@@ -138,15 +136,16 @@ def _mesh_geometry(part, shp, pose, mesh, mbuf, tol, max_iter):
 
 @jit(refcounted=True)
 def _pairs(part, shp, pose, pairs, pscr, pair_params, tol, max_iter, dt, stats, fstats):
-    """Particle-particle contacts: geometry per pair class, law, reduction in two fixed halves
-    (with the counters of the evaluation)."""
+    """Particle-particle contacts: geometry per pair class, then law and sums in two fixed
+    halves (kernels.pair_rows; sphere pairs only: the geometry too), with the counters of the
+    evaluation."""
     pos, vel, quat, angmom, force_total, torque_total, omega, mass, inertia, r_eq, material_id, \
         shape_id, active = part
     origin, rot = pose
     semi_axes, blockiness, r_bound = shp[1], shp[2], shp[3]
     pair_i, pair_j, hist, class_rows, class_start, law_rows, path, path_origin, path_rot = pairs
-    touch, overlap, normal, point, status, iters, force, torque_i, torque_j, spare_force, \
-        spare_torque, part_stats, law_block = pscr
+    touch, overlap, normal, point, status, iters, spare_force, spare_torque, part_stats, \
+        law_block = pscr
     m = pair_i.shape[0]
     if class_rows.shape[0] < m:
         # Rows of removed particles are not evaluated: they must not count as touching.
@@ -154,21 +153,12 @@ def _pairs(part, shp, pose, pairs, pscr, pair_params, tol, max_iter, dt, stats, 
             touch[k] = False
             iters[k] = 0
             status[k] = ST_SEPARATED
-    if class_start[1] == class_start[4]:
-        # Sphere pairs only: one fused pass (pairs_sphere).
-        c, sliding, best, worst = sphere_pairs(
-            law_rows, pair_i, pair_j, origin, shape_id, semi_axes, pos, vel, omega, quat, mass,
-            inertia, r_eq, material_id, pair_params, hist, dt, touch, overlap, status, iters,
-            force_total, torque_total, spare_force, spare_torque, part_stats, law_block)
-        if worst >= 0:
-            _note(stats, fstats, best, pair_i[worst], pair_j[worst], WORST_PAIR, -1)
-        stats[S_SLIDING] += sliding
-        stats[S_CONTACTS] += c
-        return
+    # Sphere rows only: their geometry is done by pair_rows in the same pass.
+    fused = class_start[1] == class_start[4]
     failures = 0
     for klass in (SPHERE, ELLIPSOID, SQ, POLYSQ):
         rows = class_rows[class_start[klass]:class_start[klass + 1]]
-        if rows.shape[0] == 0:
+        if rows.shape[0] == 0 or fused:
             continue
         if klass == SPHERE:
             failures += geom_sphere_sphere(rows, pair_i, pair_j, origin, rot, shape_id,
@@ -185,17 +175,15 @@ def _pairs(part, shp, pose, pairs, pscr, pair_params, tol, max_iter, dt, stats, 
                                    blockiness, r_bound, path, hist, tol, max_iter, touch,
                                    overlap, normal, point, status, iters)
     stats[S_FAILURES] += failures
-    stats[S_SLIDING] += law_hertz_mindlin(law_rows, pair_i, pair_j, touch, overlap, normal, point,
-                                          pos, vel, omega, quat, mass, inertia, r_eq,
-                                          material_id, pair_params, hist, dt, force, torque_i,
-                                          torque_j)
-    c, n_iter, best, worst = reduce_pairs_split(pair_i, pair_j, touch, iters, overlap, r_eq,
-                                                 force, torque_i, torque_j, force_total,
-                                                 torque_total, spare_force, spare_torque,
-                                                 part_stats)
+    c, n_iter, sliding, best, worst = pair_rows(
+        fused, law_rows, pair_i, pair_j, origin, shape_id, semi_axes, touch, overlap, normal,
+        point, status, iters, pos, vel, omega, quat, mass, inertia, r_eq, material_id,
+        pair_params, hist, dt, force_total, torque_total, spare_force, spare_torque, part_stats,
+        law_block)
     if worst >= 0:
         _note(stats, fstats, best, pair_i[worst], pair_j[worst], WORST_PAIR, -1)
     stats[S_ITERATIONS] += n_iter
+    stats[S_SLIDING] += sliding
     stats[S_CONTACTS] += c
 
 

@@ -140,7 +140,7 @@ def test_mixed_classes_in_a_plane_box_match_the_python_step():
 
 
 def test_spheres_only_take_the_fused_pass_and_match_the_python_step():
-    """Sphere rows only: geometry, law and reduction in one pass (kernels.pairs_sphere), also
+    """Sphere rows only: geometry, law and sums in one pass (kernels.pair_rows), also
     with removed particles, whose rows split the halves unevenly."""
     scene = mixed_box(n=60, seed=3, kinds=("sphere",))
 

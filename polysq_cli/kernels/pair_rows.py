@@ -1,0 +1,207 @@
+"""Particle-particle rows after their geometry: the law a block at a time, and the sums.
+
+``pair_rows`` runs the Hertz-Mindlin law of every touching pair row and adds its force and
+torques to the two particles, in two fixed halves of the rows: the rows below m // 2 in ascending
+order into force_total / torque_total, the others into spare buffers, which are then added. The
+halves, not the threads, fix the order of every sum, so the result is the same on any number of
+threads.
+
+Within a half, each touching row's law inputs are gathered into a block of ``LAW_BLOCK`` contacts
+(``law_hertz_mindlin.block_gather``); a full block goes through the vectorised law
+(``hertz_mindlin_block``) and its results are summed onto the particles in row order
+(``block_result``). No row's force or torques are written to memory.
+
+Sphere pairs only (``fused``): the closed-form geometry (``geom_pairs.sphere_gap``) is done in
+the same pass, row by row, instead of by ``geom_pairs.geom_sphere_sphere`` beforehand: a sphere
+contact costs little more than moving its rows through memory, so it pays for one pass only. Per
+row it then writes touch, overlap, status and iters as that kernel does (the counters and the
+stress benchmark read them), not the normal and point.
+
+Springs (H_SHEAR_*, H_ROLL_*) are cleared on rows that do not touch, as ``law_hertz_mindlin``
+clears them; H_WARM is the geometry's (the fused pass sets it to 0 where apart, as
+``geom_sphere_sphere`` does).
+"""
+
+import numba
+import numpy as np
+
+from polysq_cli.kernels._jit import jit
+from polysq_cli.kernels.constants import (H_ROLL_X, H_ROLL_Y, H_ROLL_Z, H_SHEAR_X, H_SHEAR_Y,
+                                          H_SHEAR_Z, H_WARM, ST_CONVERGED, ST_SEPARATED,
+                                          ST_SINGULAR)
+from polysq_cli.kernels.geom_pairs import sphere_gap
+from polysq_cli.kernels.law_hertz_mindlin import (LAW_BLOCK, block_gather, block_result,
+                                                  hertz_mindlin_block)
+
+# part_stats columns of each half
+PS_CONTACTS = 0
+PS_ITERATIONS = 1
+PS_SLIDING = 2
+PS_BEST = 3
+PS_WORST = 4
+N_PART_STATS = 5
+
+
+@jit(inline="always")
+def _no_springs(k, hist):
+    hist[k, H_SHEAR_X] = 0.0
+    hist[k, H_SHEAR_Y] = 0.0
+    hist[k, H_SHEAR_Z] = 0.0
+    hist[k, H_ROLL_X] = 0.0
+    hist[k, H_ROLL_Y] = 0.0
+    hist[k, H_ROLL_Z] = 0.0
+
+
+@jit
+def _flush(blk, cnt, pair_i, pair_j, pos, omega, r_eq, hist, dt, force_total, torque_total):
+    """The law of a block's cnt contacts, then their sums in slot order. Returns the number
+    sliding."""
+    hertz_mindlin_block(blk, cnt, dt)
+    sliding = 0
+    for t in range(cnt):
+        k, i, j, f, ti, tj, slides = block_result(blk, t, pair_i, pair_j, pos, omega, r_eq,
+                                                  hist, dt)
+        force_total[i, 0] -= f[0]
+        force_total[i, 1] -= f[1]
+        force_total[i, 2] -= f[2]
+        force_total[j, 0] += f[0]
+        force_total[j, 1] += f[1]
+        force_total[j, 2] += f[2]
+        torque_total[i, 0] += ti[0]
+        torque_total[i, 1] += ti[1]
+        torque_total[i, 2] += ti[2]
+        torque_total[j, 0] += tj[0]
+        torque_total[j, 1] += tj[1]
+        torque_total[j, 2] += tj[2]
+        if slides:
+            sliding += 1
+    return sliding
+
+
+@jit
+def _half(a, b, fused, rows, pair_i, pair_j, origin, shape_id, semi_axes, touch, overlap,
+          normal, point, status, iters, pos, vel, omega, quat, mass, inertia, r_eq, material_id,
+          pair_params, hist, dt, force_total, torque_total, blk, part_stats, q):
+    """rows[a:b] in order into force_total / torque_total; its counters into part_stats[q]."""
+    contacts = 0
+    n_iter = 0
+    sliding = 0
+    best = -1.0
+    worst = -1
+    cnt = 0
+    for m in range(a, b):
+        k = rows[m]
+        i = pair_i[k]
+        j = pair_j[k]
+        if fused:
+            dx, dy, dz, d, ri, rj = sphere_gap(i, j, origin, shape_id, semi_axes)
+            iters[k] = 0
+            if d >= ri + rj or d == 0.0:
+                # Coincident centres have no normal (the instability guard reports the overlap).
+                status[k] = ST_SINGULAR if d == 0.0 else ST_SEPARATED
+                touch[k] = False
+                overlap[k] = 0.0
+                hist[k, H_WARM] = 0.0
+                _no_springs(k, hist)
+                continue
+            s = ri / (ri + rj)
+            delta = ri + rj - d
+            status[k] = ST_CONVERGED
+            touch[k] = True
+            overlap[k] = delta
+            nx = dx / d
+            ny = dy / d
+            nz = dz / d
+            px = origin[i, 0] + s * dx
+            py = origin[i, 1] + s * dy
+            pz = origin[i, 2] + s * dz
+        else:
+            n_iter += iters[k]
+            if not touch[k]:
+                _no_springs(k, hist)
+                continue
+            delta = overlap[k]
+            nx = normal[k, 0]
+            ny = normal[k, 1]
+            nz = normal[k, 2]
+            px = point[k, 0]
+            py = point[k, 1]
+            pz = point[k, 2]
+        contacts += 1
+        ratio = delta / min(r_eq[i], r_eq[j])
+        if ratio > best:
+            best = ratio
+            worst = k
+        if not delta > 0.0:
+            _no_springs(k, hist)
+            continue
+        block_gather(blk, cnt, k, i, j, delta, nx, ny, nz, px, py, pz, pos, vel, omega, quat,
+                     mass, inertia, r_eq, material_id, pair_params, hist)
+        cnt += 1
+        if cnt == LAW_BLOCK:
+            sliding += _flush(blk, cnt, pair_i, pair_j, pos, omega, r_eq, hist, dt, force_total,
+                              torque_total)
+            cnt = 0
+    if cnt:
+        sliding += _flush(blk, cnt, pair_i, pair_j, pos, omega, r_eq, hist, dt, force_total,
+                          torque_total)
+    part_stats[q, PS_CONTACTS] = contacts
+    part_stats[q, PS_ITERATIONS] = n_iter
+    part_stats[q, PS_SLIDING] = sliding
+    part_stats[q, PS_BEST] = best
+    part_stats[q, PS_WORST] = worst
+
+
+@jit(parallel=True)
+def pair_rows(fused, rows, pair_i, pair_j, origin, shape_id, semi_axes, touch, overlap, normal,
+              point, status, iters, pos, vel, omega, quat, mass, inertia, r_eq, material_id,
+              pair_params, hist, dt, force_total, torque_total, spare_force, spare_torque,
+              part_stats, law_block):
+    """Law and sums of every row of ``rows`` (module docstring).
+
+    Parameters
+    ----------
+    fused : bool, every row is a sphere pair and its geometry is done here.
+    rows : (K,) int64 ascending, the rows of two active particles.
+    pair_i, pair_j : (C,) int64. origin : (N, 3) geometric origins (m); shape_id : (N,) int64;
+    semi_axes : (S, 6) (column 0 a sphere's radius, m): the fused geometry's.
+    touch, overlap, normal, point, status, iters : the geometry of each row (geom_pairs): read,
+    or, fused, written (touch, overlap, status, iters).
+    pos, vel, omega, quat, mass, inertia, r_eq, material_id, pair_params, hist, dt : as in
+    ``law_hertz_mindlin``.
+    force_total, torque_total : (N, 3), accumulated into (not cleared).
+    spare_force, spare_torque : (>= N, 3) scratch. part_stats : (2, N_PART_STATS) scratch.
+    law_block : (2, B_COLUMNS * LAW_BLOCK) scratch, a block of contacts per half.
+
+    Returns
+    -------
+    (contacts, Newton iterations, sliding, largest overlap / min(r_eq), its row or -1; the
+    first row on ties).
+    """
+    n = force_total.shape[0]
+    split = np.searchsorted(rows, pair_i.shape[0] // 2)
+    for q in numba.prange(2):
+        if q == 0:
+            _half(0, split, fused, rows, pair_i, pair_j, origin, shape_id, semi_axes, touch,
+                  overlap, normal, point, status, iters, pos, vel, omega, quat, mass, inertia,
+                  r_eq, material_id, pair_params, hist, dt, force_total, torque_total,
+                  law_block[0], part_stats, 0)
+        else:
+            spare_force[:n, :] = 0.0
+            spare_torque[:n, :] = 0.0
+            _half(split, rows.shape[0], fused, rows, pair_i, pair_j, origin, shape_id, semi_axes,
+                  touch, overlap, normal, point, status, iters, pos, vel, omega, quat, mass,
+                  inertia, r_eq, material_id, pair_params, hist, dt, spare_force, spare_torque,
+                  law_block[1], part_stats, 1)
+    for p in numba.prange(n):
+        for d in range(3):
+            force_total[p, d] += spare_force[p, d]
+            torque_total[p, d] += spare_torque[p, d]
+    worst = int(part_stats[0, PS_WORST])
+    best = part_stats[0, PS_BEST]
+    if part_stats[1, PS_BEST] > best:
+        best = part_stats[1, PS_BEST]
+        worst = int(part_stats[1, PS_WORST])
+    return (int(part_stats[0, PS_CONTACTS] + part_stats[1, PS_CONTACTS]),
+            int(part_stats[0, PS_ITERATIONS] + part_stats[1, PS_ITERATIONS]),
+            int(part_stats[0, PS_SLIDING] + part_stats[1, PS_SLIDING]), best, worst)
