@@ -268,8 +268,7 @@ class _Run:
                      _work(s, "plane_p", (k,), np.int64), _work(s, "plane_w", (k,), np.int64),
                      _work(s, "plane_overlap", (k,)), _work(s, "plane_point", (k, 3)),
                      _work(s, "plane_hist", (k, N_HIST)), _work(s, "plane_normal", (k, 3)),
-                     _work(s, "plane_force", (k, 3)), _work(s, "plane_torque", (k, 3)),
-                     _arange(s, k), _ones(s, k), np.zeros((n_planes, 3)))
+                     np.zeros((n_planes, 3)))
 
     def _grow_planes(self) -> None:
         """Room for every particle on every plane (always enough), keeping the old list."""
@@ -301,9 +300,7 @@ class _Run:
                      _work(s, "mesh_p", (k,), np.int64), _work(s, "mesh_key", (k,), np.int64),
                      _work(s, "mesh_w", (k,), np.int64), _work(s, "mesh_overlap", (k,)),
                      _work(s, "mesh_normal", (k, 3)), _work(s, "mesh_point", (k, 3)),
-                     _work(s, "mesh_hist", (k, N_HIST)), _work(s, "mesh_force", (k, 3)),
-                     _work(s, "mesh_torque", (k, 3)), _arange(s, k), _ones(s, k),
-                     np.zeros((n_walls, 3)))
+                     _work(s, "mesh_hist", (k, N_HIST)), np.zeros((n_walls, 3)))
 
     def _grow_mesh(self) -> None:
         k = self.counts[1]
@@ -323,7 +320,7 @@ class _Run:
         c.mesh_key = self.mbuf[12][:km].copy()
         c.mesh_hist = self.mbuf[13][:km].copy()
         if self.has_mesh:
-            self.scene.wall_force = self.mbuf[25].copy()
+            self.scene.wall_force = self.mbuf[-1].copy()
 
     # -- running --------------------------------------------------------------------------------
     def call(self, n_steps: int, stop_ratio: float) -> tuple[int, int, int, int]:
@@ -376,22 +373,6 @@ class _Run:
                          worst_i=int(st[S_WORST_I]), worst_j=int(st[S_WORST_J]),
                          worst_wall=wall, steps=steps, total_newton_failures=failures,
                          total_newton_iterations=iterations)
-
-
-def _arange(scene: Scene, k: int) -> np.ndarray:
-    buf = scene.scratch.get("arange")
-    if buf is None or buf.shape[0] < k:
-        buf = np.arange(max(k, 16), dtype=np.int64)
-        scene.scratch["arange"] = buf
-    return buf
-
-
-def _ones(scene: Scene, k: int) -> np.ndarray:
-    buf = scene.scratch.get("ones")
-    if buf is None or buf.shape[0] < k:
-        buf = np.ones(max(k, 16), np.bool_)
-        scene.scratch["ones"] = buf
-    return buf
 
 
 def compute_forces(scene: Scene) -> StepStats:

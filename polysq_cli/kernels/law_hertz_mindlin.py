@@ -5,17 +5,18 @@ scalar function ``hertz_mindlin`` evaluates one contact (tuples and scalars, no 
 can later be compiled as a CUDA device function); the array kernels loop over contact rows:
 
 * ``law_hertz_mindlin``: particle-particle rows of the contact table, each row's force and
-  torques written out (the stepper's pair rows use the block law below, in ``pair_rows``; the
-  tests' step reference checks it against this kernel),
+  torques written out,
 * ``law_hertz_mindlin_wall``: particle-wall rows (the wall is body i, of infinite mass and radius),
 * ``reduce_forces`` / ``reduce_wall_forces``: per-contact results summed onto particles serially
   in row order, so the sums are deterministic.
 
-The block law: ``block_gather`` puts a touching row's inputs into a slot of a block of
-``LAW_BLOCK`` contacts (columns ``B_*``), ``hertz_mindlin_block`` evaluates a block with every
-branch of ``hertz_mindlin`` written as a selection (LLVM vectorises it, about 5 x faster per
-contact than the scalar function on this machine), and ``block_result`` stores a slot's springs
-and returns its force and torques.
+The stepper runs the same law as a block law (``kernels.pair_rows``), and the tests' step
+reference checks it against the array kernels above: ``block_gather`` / ``block_gather_wall``
+put a touching row's inputs into a slot of a block of ``LAW_BLOCK`` contacts (columns ``B_*``),
+``hertz_mindlin_block`` evaluates a block with every branch of ``hertz_mindlin`` written as a
+selection (LLVM vectorises it, about 3 x faster per contact than the scalar function on this
+machine), and ``block_result`` / ``block_result_wall`` store a slot's springs and return its
+force and torques.
 
 Conventions. n is the unit normal from body i to body j. v_rel is the velocity of j relative to i
 at the contact point, so v_n = v_rel . n > 0 means separating and delta_dot = -v_n. The force
@@ -331,36 +332,23 @@ def hertz_mindlin_block(blk, cnt, dt):
 
 
 @jit(inline="always")
-def block_gather(blk, t, k, i, j, delta, nx, ny, nz, px, py, pz, pos, vel, omega, quat, mass,
-                 inertia, r_eq, material_id, pair_params, hist):
-    """Slot t of a block: the inputs of touching particle-particle row k (overlap delta > 0,
-    normal n from i to j, contact point p), as ``pair_law_row`` would pass them."""
-    vix, viy, viz = _point_velocity(vel, omega, pos, i, px, py, pz)
-    vjx, vjy, vjz = _point_velocity(vel, omega, pos, j, px, py, pz)
-    ri = r_eq[i]
-    rj = r_eq[j]
-    mi = mass[i]
-    mj = mass[j]
-    e_star, mu_s, mu_r, c_n, c_t, nu, tension, cmass, roll = _params(
-        pair_params, material_id[i], material_id[j])
-    m_red = mi * mj / (mi + mj)
-    m_damp = m_red
-    if cmass:
-        m_damp = 1.0 / (_body_point_mass(pos, quat, inertia, mass, i, px, py, pz, nx, ny, nz)
-                        + _body_point_mass(pos, quat, inertia, mass, j, px, py, pz, nx, ny, nz))
+def _block_slot(blk, t, k, delta, nx, ny, nz, vx, vy, vz, m_eff, m_damp, r_eff, params, px, py,
+                pz, hist):
+    """Slot t of a block: contact row k's law inputs (``params`` as ``_params`` returns them)."""
+    e_star, mu_s, mu_r, c_n, c_t, nu, tension, cmass, roll = params
     blk[B_DELTA * LAW_BLOCK + t] = delta
     blk[B_NX * LAW_BLOCK + t] = nx
     blk[(B_NX + 1) * LAW_BLOCK + t] = ny
     blk[(B_NX + 2) * LAW_BLOCK + t] = nz
-    blk[B_VX * LAW_BLOCK + t] = vjx - vix
-    blk[(B_VX + 1) * LAW_BLOCK + t] = vjy - viy
-    blk[(B_VX + 2) * LAW_BLOCK + t] = vjz - viz
+    blk[B_VX * LAW_BLOCK + t] = vx
+    blk[(B_VX + 1) * LAW_BLOCK + t] = vy
+    blk[(B_VX + 2) * LAW_BLOCK + t] = vz
     blk[B_SX * LAW_BLOCK + t] = hist[k, H_SHEAR_X]
     blk[(B_SX + 1) * LAW_BLOCK + t] = hist[k, H_SHEAR_Y]
     blk[(B_SX + 2) * LAW_BLOCK + t] = hist[k, H_SHEAR_Z]
-    blk[B_M_EFF * LAW_BLOCK + t] = m_red
+    blk[B_M_EFF * LAW_BLOCK + t] = m_eff
     blk[B_M_DAMP * LAW_BLOCK + t] = m_damp
-    blk[B_R_EFF * LAW_BLOCK + t] = ri * rj / (ri + rj)
+    blk[B_R_EFF * LAW_BLOCK + t] = r_eff
     blk[B_E_STAR * LAW_BLOCK + t] = e_star
     blk[B_MU_S * LAW_BLOCK + t] = mu_s
     blk[B_C_N * LAW_BLOCK + t] = c_n
@@ -376,61 +364,110 @@ def block_gather(blk, t, k, i, j, delta, nx, ny, nz, px, py, pz, pos, vel, omega
 
 
 @jit(inline="always")
-def block_result(blk, t, pair_i, pair_j, pos, omega, r_eq, hist, dt):
-    """Slot t of a block after ``hertz_mindlin_block``: its springs stored in hist (the
-    rolling spring updated where the pair has one), and (k, i, j, force on j, torque on i,
-    torque on j, sliding) returned, the torques about the mass centres with the rolling torque
-    (Table 1's constant torque or the spring's) included, as ``pair_law_row`` returns them."""
+def block_gather(blk, t, k, i, j, delta, nx, ny, nz, px, py, pz, pos, vel, omega, quat, mass,
+                 inertia, r_eq, material_id, pair_params, hist):
+    """Slot t of a block: the inputs of touching particle-particle row k (overlap delta > 0,
+    normal n from i to j, contact point p), as ``law_hertz_mindlin`` takes them."""
+    vix, viy, viz = _point_velocity(vel, omega, pos, i, px, py, pz)
+    vjx, vjy, vjz = _point_velocity(vel, omega, pos, j, px, py, pz)
+    ri = r_eq[i]
+    rj = r_eq[j]
+    mi = mass[i]
+    mj = mass[j]
+    params = _params(pair_params, material_id[i], material_id[j])
+    m_red = mi * mj / (mi + mj)
+    m_damp = m_red
+    if params[7]:  # P_CONTACT_MASS
+        m_damp = 1.0 / (_body_point_mass(pos, quat, inertia, mass, i, px, py, pz, nx, ny, nz)
+                        + _body_point_mass(pos, quat, inertia, mass, j, px, py, pz, nx, ny, nz))
+    _block_slot(blk, t, k, delta, nx, ny, nz, vjx - vix, vjy - viy, vjz - viz, m_red, m_damp,
+                ri * rj / (ri + rj), params, px, py, pz, hist)
+
+
+@jit(inline="always")
+def block_gather_wall(blk, t, k, p, w, delta, nx, ny, nz, px, py, pz, pos, vel, omega, quat,
+                      mass, inertia, r_eq, material_id, wall_vel, wall_material, pair_params,
+                      hist):
+    """Slot t of a block: the inputs of touching particle-wall row k (particle p, wall w; normal
+    from the wall into the particle), as ``law_hertz_mindlin_wall`` takes them."""
+    vjx, vjy, vjz = _point_velocity(vel, omega, pos, p, px, py, pz)
+    params = _params(pair_params, wall_material[w], material_id[p])
+    m_damp = mass[p]
+    if params[7]:  # P_CONTACT_MASS
+        m_damp = 1.0 / _body_point_mass(pos, quat, inertia, mass, p, px, py, pz, nx, ny, nz)
+    _block_slot(blk, t, k, delta, nx, ny, nz, vjx - wall_vel[w, 0], vjy - wall_vel[w, 1],
+                vjz - wall_vel[w, 2], mass[p], m_damp, r_eq[p], params, px, py, pz, hist)
+
+
+@jit(inline="always")
+def _block_rolling(blk, t, k, hist, f, w_rel, ri, rj, dt):
+    """Rolling torques (on i, on j) of slot t, as ``hertz_mindlin`` (Table 1's constant torque)
+    or ``rolling_spring`` (the pair's spring, stored in hist) give them; zero without rolling
+    friction. A wall is body i with ri = 0."""
+    mu_r = blk[B_MU_R * LAW_BLOCK + t]
+    zero = (0.0, 0.0, 0.0)
+    if not mu_r > 0.0:
+        return zero, zero
+    if blk[B_ROLL_SPRING * LAW_BLOCK + t] > 0.5:
+        r_red = blk[B_R_EFF * LAW_BLOCK + t]
+        n = (blk[B_NX * LAW_BLOCK + t], blk[(B_NX + 1) * LAW_BLOCK + t],
+             blk[(B_NX + 2) * LAW_BLOCK + t])
+        mr = _rolling_row(k, hist, f, n, w_rel, blk[B_DELTA * LAW_BLOCK + t], r_red,
+                          blk[B_E_STAR * LAW_BLOCK + t], blk[B_NU * LAW_BLOCK + t], mu_r, dt)
+        return ((mr[0] * ri / r_red, mr[1] * ri / r_red, mr[2] * ri / r_red),
+                (-mr[0] * rj / r_red, -mr[1] * rj / r_red, -mr[2] * rj / r_red))
+    w_len = math.sqrt(w_rel[0] * w_rel[0] + w_rel[1] * w_rel[1] + w_rel[2] * w_rel[2])
+    if not w_len > 0.0:
+        return zero, zero
+    c = mu_r * abs(blk[B_FN * LAW_BLOCK + t]) / w_len
+    return ((-c * ri * w_rel[0], -c * ri * w_rel[1], -c * ri * w_rel[2]),
+            (c * rj * w_rel[0], c * rj * w_rel[1], c * rj * w_rel[2]))
+
+
+@jit(inline="always")
+def _block_common(blk, t, hist):
+    """Slot t after ``hertz_mindlin_block``: (row k, force on j (3-tuple), contact point,
+    sliding), the new tangential spring stored in hist."""
     k = int(blk[B_ROW * LAW_BLOCK + t])
-    i = pair_i[k]
-    j = pair_j[k]
-    f = (blk[B_FX * LAW_BLOCK + t], blk[(B_FX + 1) * LAW_BLOCK + t],
-         blk[(B_FX + 2) * LAW_BLOCK + t])
     hist[k, H_SHEAR_X] = blk[B_SX * LAW_BLOCK + t]
     hist[k, H_SHEAR_Y] = blk[(B_SX + 1) * LAW_BLOCK + t]
     hist[k, H_SHEAR_Z] = blk[(B_SX + 2) * LAW_BLOCK + t]
-    px = blk[B_PX * LAW_BLOCK + t]
-    py = blk[(B_PX + 1) * LAW_BLOCK + t]
-    pz = blk[(B_PX + 2) * LAW_BLOCK + t]
-    mu_r = blk[B_MU_R * LAW_BLOCK + t]
-    mix = 0.0
-    miy = 0.0
-    miz = 0.0
-    mjx = 0.0
-    mjy = 0.0
-    mjz = 0.0
-    if mu_r > 0.0:
-        ri = r_eq[i]
-        rj = r_eq[j]
-        w_rel = (omega[i, 0] - omega[j, 0], omega[i, 1] - omega[j, 1], omega[i, 2] - omega[j, 2])
-        if blk[B_ROLL_SPRING * LAW_BLOCK + t] > 0.5:
-            r_red = blk[B_R_EFF * LAW_BLOCK + t]
-            n = (blk[B_NX * LAW_BLOCK + t], blk[(B_NX + 1) * LAW_BLOCK + t],
-                 blk[(B_NX + 2) * LAW_BLOCK + t])
-            mr = _rolling_row(k, hist, f, n, w_rel, blk[B_DELTA * LAW_BLOCK + t], r_red,
-                              blk[B_E_STAR * LAW_BLOCK + t], blk[B_NU * LAW_BLOCK + t], mu_r,
-                              dt)
-            mix = mr[0] * ri / r_red
-            miy = mr[1] * ri / r_red
-            miz = mr[2] * ri / r_red
-            mjx = -mr[0] * rj / r_red
-            mjy = -mr[1] * rj / r_red
-            mjz = -mr[2] * rj / r_red
-        else:
-            w_len = math.sqrt(w_rel[0] * w_rel[0] + w_rel[1] * w_rel[1] + w_rel[2] * w_rel[2])
-            if w_len > 0.0:
-                c = mu_r * abs(blk[B_FN * LAW_BLOCK + t]) / w_len
-                mix = -c * ri * w_rel[0]
-                miy = -c * ri * w_rel[1]
-                miz = -c * ri * w_rel[2]
-                mjx = c * rj * w_rel[0]
-                mjy = c * rj * w_rel[1]
-                mjz = c * rj * w_rel[2]
+    f = (blk[B_FX * LAW_BLOCK + t], blk[(B_FX + 1) * LAW_BLOCK + t],
+         blk[(B_FX + 2) * LAW_BLOCK + t])
+    point = (blk[B_PX * LAW_BLOCK + t], blk[(B_PX + 1) * LAW_BLOCK + t],
+             blk[(B_PX + 2) * LAW_BLOCK + t])
+    return k, f, point, blk[B_SLIDING * LAW_BLOCK + t] > 0.5
+
+
+@jit(inline="always")
+def block_result(blk, t, pair_i, pair_j, pos, omega, r_eq, hist, dt):
+    """Slot t of a block of particle-particle rows after ``hertz_mindlin_block``: its springs
+    stored in hist, and (k, i, j, force on j, torque on i, torque on j, sliding) returned, the
+    torques about the mass centres with the rolling torque included, as ``law_hertz_mindlin``
+    gives them."""
+    k, f, (px, py, pz), sliding = _block_common(blk, t, hist)
+    i = pair_i[k]
+    j = pair_j[k]
+    w_rel = (omega[i, 0] - omega[j, 0], omega[i, 1] - omega[j, 1], omega[i, 2] - omega[j, 2])
+    mri, mrj = _block_rolling(blk, t, k, hist, f, w_rel, r_eq[i], r_eq[j], dt)
     cx, cy, cz = _cross(px - pos[i, 0], py - pos[i, 1], pz - pos[i, 2], -f[0], -f[1], -f[2])
-    ti = (cx + mix, cy + miy, cz + miz)
+    ti = (cx + mri[0], cy + mri[1], cz + mri[2])
     cx, cy, cz = _cross(px - pos[j, 0], py - pos[j, 1], pz - pos[j, 2], f[0], f[1], f[2])
-    tj = (cx + mjx, cy + mjy, cz + mjz)
-    return k, i, j, f, ti, tj, blk[B_SLIDING * LAW_BLOCK + t] > 0.5
+    tj = (cx + mrj[0], cy + mrj[1], cz + mrj[2])
+    return k, i, j, f, ti, tj, sliding
+
+
+@jit(inline="always")
+def block_result_wall(blk, t, wall_p, pos, omega, r_eq, hist, dt):
+    """Slot t of a block of particle-wall rows after ``hertz_mindlin_block``: its springs
+    stored in hist, and (k, particle, force on it, torque on it, sliding) returned, as
+    ``law_hertz_mindlin_wall`` gives them."""
+    k, f, (px, py, pz), sliding = _block_common(blk, t, hist)
+    p = wall_p[k]
+    w_rel = (-omega[p, 0], -omega[p, 1], -omega[p, 2])
+    mri, mrj = _block_rolling(blk, t, k, hist, f, w_rel, 0.0, r_eq[p], dt)
+    cx, cy, cz = _cross(px - pos[p, 0], py - pos[p, 1], pz - pos[p, 2], f[0], f[1], f[2])
+    return k, p, f, (cx + mrj[0], cy + mrj[1], cz + mrj[2]), sliding
 
 
 @jit

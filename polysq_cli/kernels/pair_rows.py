@@ -1,4 +1,4 @@
-"""Particle-particle rows after their geometry: the law a block at a time, and the sums.
+"""Contact rows after their geometry: the law a block at a time, and the sums.
 
 ``pair_rows`` runs the Hertz-Mindlin law of every touching pair row and adds its force and
 torques to the two particles, in two fixed halves of the rows: the rows below m // 2 in ascending
@@ -20,6 +20,9 @@ stress benchmark read them), not the normal and point.
 Springs (H_SHEAR_*, H_ROLL_*) are cleared on rows that do not touch, as ``law_hertz_mindlin``
 clears them; H_WARM is the geometry's (the fused pass sets it to 0 where apart, as
 ``geom_sphere_sphere`` does).
+
+``wall_rows`` does the same for the particle-wall rows of a step (planes or mesh walls), serially
+in row order (a step has far fewer of them), adding each wall's load to its total.
 """
 
 import numba
@@ -30,7 +33,8 @@ from polysq_cli.kernels.constants import (H_ROLL_X, H_ROLL_Y, H_ROLL_Z, H_SHEAR_
                                           H_SHEAR_Z, H_WARM, ST_CONVERGED, ST_SEPARATED,
                                           ST_SINGULAR)
 from polysq_cli.kernels.geom_pairs import sphere_gap
-from polysq_cli.kernels.law_hertz_mindlin import (LAW_BLOCK, block_gather, block_result,
+from polysq_cli.kernels.law_hertz_mindlin import (LAW_BLOCK, block_gather, block_gather_wall,
+                                                  block_result, block_result_wall,
                                                   hertz_mindlin_block)
 
 # part_stats columns of each half
@@ -205,3 +209,59 @@ def pair_rows(fused, rows, pair_i, pair_j, origin, shape_id, semi_axes, touch, o
     return (int(part_stats[0, PS_CONTACTS] + part_stats[1, PS_CONTACTS]),
             int(part_stats[0, PS_ITERATIONS] + part_stats[1, PS_ITERATIONS]),
             int(part_stats[0, PS_SLIDING] + part_stats[1, PS_SLIDING]), best, worst)
+
+
+@jit
+def _flush_walls(blk, cnt, wall_p, wall_w, pos, omega, r_eq, hist, dt, force_total,
+                 torque_total, wall_total):
+    """``_flush`` for wall rows: the particle gets the force and torque, the wall the negative
+    force."""
+    hertz_mindlin_block(blk, cnt, dt)
+    sliding = 0
+    for t in range(cnt):
+        k, p, f, tp, slides = block_result_wall(blk, t, wall_p, pos, omega, r_eq, hist, dt)
+        w = wall_w[k]
+        force_total[p, 0] += f[0]
+        force_total[p, 1] += f[1]
+        force_total[p, 2] += f[2]
+        torque_total[p, 0] += tp[0]
+        torque_total[p, 1] += tp[1]
+        torque_total[p, 2] += tp[2]
+        wall_total[w, 0] -= f[0]
+        wall_total[w, 1] -= f[1]
+        wall_total[w, 2] -= f[2]
+        if slides:
+            sliding += 1
+    return sliding
+
+
+@jit
+def wall_rows(k, wall_p, wall_w, overlap, normal, point, pos, vel, omega, quat, mass, inertia,
+              r_eq, material_id, wall_vel, wall_material, pair_params, hist, dt, force_total,
+              torque_total, wall_total, blk):
+    """Law and sums of the first k particle-wall rows, in row order (module docstring).
+
+    wall_p, wall_w : (>= k,) int64 particle and wall of each row. overlap (m), normal (unit,
+    from the wall into the particle), point (m): the rows' geometry. pos ... pair_params, dt:
+    as in ``law_hertz_mindlin_wall``; hist : (>= k, N_HIST), the rows' history, springs read
+    and written. force_total, torque_total : (N, 3) and wall_total : (W, 3) (the walls' loads),
+    accumulated into. blk : (B_COLUMNS * LAW_BLOCK,) scratch. Returns the number sliding."""
+    sliding = 0
+    cnt = 0
+    for r in range(k):
+        if not overlap[r] > 0.0:
+            _no_springs(r, hist)
+            continue
+        block_gather_wall(blk, cnt, r, wall_p[r], wall_w[r], overlap[r], normal[r, 0],
+                          normal[r, 1], normal[r, 2], point[r, 0], point[r, 1], point[r, 2],
+                          pos, vel, omega, quat, mass, inertia, r_eq, material_id, wall_vel,
+                          wall_material, pair_params, hist)
+        cnt += 1
+        if cnt == LAW_BLOCK:
+            sliding += _flush_walls(blk, cnt, wall_p, wall_w, pos, omega, r_eq, hist, dt,
+                                    force_total, torque_total, wall_total)
+            cnt = 0
+    if cnt:
+        sliding += _flush_walls(blk, cnt, wall_p, wall_w, pos, omega, r_eq, hist, dt,
+                                force_total, torque_total, wall_total)
+    return sliding

@@ -5,8 +5,8 @@
 step written out in Python would:
 
     first half kick and drift -> omega -> geometric poses -> [neighbour list still valid?]
-    -> plane geometry -> mesh geometry -> pair geometry per class -> pair law -> pair
-    reduction -> plane law and reduction -> mesh law and reduction -> second half kick.
+    -> plane geometry -> mesh geometry -> pair geometry per class -> pair law and sums
+    (kernels.pair_rows) -> plane law and sums -> mesh law and sums -> second half kick.
 
 It returns to its caller (``engine.forces``) only when the steps are done or when something
 only the caller can do is needed, always at a point where calling again continues the same
@@ -42,8 +42,7 @@ from polysq_cli.kernels.geom_wall import geom_planes
 from polysq_cli.kernels.history import carry_history
 from polysq_cli.kernels.integrate import (angular_velocity, integrate_first_half,
                                           integrate_second_half)
-from polysq_cli.kernels.law_hertz_mindlin import law_hertz_mindlin_wall, reduce_wall_forces
-from polysq_cli.kernels.pair_rows import pair_rows
+from polysq_cli.kernels.pair_rows import pair_rows, wall_rows
 from polysq_cli.kernels.pose import geometric_pose, pose_path
 
 RUN_DONE = 0
@@ -188,14 +187,13 @@ def _pairs(part, shp, pose, pairs, pscr, pair_params, tol, max_iter, dt, stats, 
 
 
 @jit(refcounted=True)
-def _planes(part, planes, pbuf, counts, k, pair_params, dt, stats, fstats):
+def _planes(part, planes, pbuf, counts, k, pair_params, dt, stats, fstats, blk):
     """Law and reduction of the ``k`` plane contacts in the ``new`` buffers, history carried
     from the previous step's list (both sorted by (particle, plane))."""
     pos, vel, quat, angmom, force_total, torque_total, omega, mass, inertia, r_eq, material_id, \
         shape_id, active = part
     pl_point, pl_normal, pl_active, pl_material, pl_velocity = planes
-    old_p, old_w, old_hist, new_p, new_w, new_ov, new_pt, new_hist, new_nrm, force, torque, \
-        rows, ones, plane_total = pbuf
+    old_p, old_w, old_hist, new_p, new_w, new_ov, new_pt, new_hist, new_nrm, plane_total = pbuf
     n_old = counts[0]
     carry_history(old_p[:n_old], old_w[:n_old], old_hist[:n_old], new_p[:k], new_w[:k],
                   new_hist[:k])
@@ -203,13 +201,11 @@ def _planes(part, planes, pbuf, counts, k, pair_params, dt, stats, fstats):
         w = new_w[r]
         for d in range(3):
             new_nrm[r, d] = pl_normal[w, d]
-    stats[S_SLIDING] += law_hertz_mindlin_wall(rows[:k], new_p, new_w, ones, new_ov, new_nrm,
-                                               new_pt, pos, vel, omega, quat, mass, inertia,
-                                               r_eq, material_id, pl_velocity, pl_material,
-                                               pair_params, new_hist, dt, force, torque)
     plane_total[:, :] = 0.0
-    reduce_wall_forces(new_p, new_w, rows[:k], force, torque, force_total, torque_total,
-                       plane_total)
+    stats[S_SLIDING] += wall_rows(k, new_p, new_w, new_ov, new_nrm, new_pt, pos, vel, omega, quat,
+                                  mass, inertia, r_eq, material_id, pl_velocity, pl_material,
+                                  pair_params, new_hist, dt, force_total, torque_total,
+                                  plane_total, blk)
     stats[S_WALL_CONTACTS] += k
     _note_walls(k, new_p, new_w, new_ov, r_eq, WORST_PLANE, stats, fstats)
     # The new list becomes the old one.
@@ -222,7 +218,7 @@ def _planes(part, planes, pbuf, counts, k, pair_params, dt, stats, fstats):
 
 
 @jit(refcounted=True)
-def _mesh(part, mesh, mbuf, counts, k, pair_params, dt, stats, fstats):
+def _mesh(part, mesh, mbuf, counts, k, pair_params, dt, stats, fstats, blk):
     """Law and reduction of the ``k`` mesh contacts in geom_mesh's outputs: sorted by
     (particle, feature key), history carried per (particle, feature) from the last step."""
     pos, vel, quat, angmom, force_total, torque_total, omega, mass, inertia, r_eq, material_id, \
@@ -230,7 +226,7 @@ def _mesh(part, mesh, mbuf, counts, k, pair_params, dt, stats, fstats):
     wall_id, wall_vel, wall_material = mesh[14], mesh[15], mesh[16]
     (face, slot, n_failed, out_particle, out_kind, out_feature, out_triangle, out_overlap,
      out_normal, out_point, order, old_p, old_key, old_hist, new_p, new_key, new_w, new_ov,
-     new_nrm, new_pt, new_hist, force, torque, rows, ones, wall_total) = mbuf
+     new_nrm, new_pt, new_hist, wall_total) = mbuf
     # geom_mesh lists each particle's contacts together, particles ascending: sort each block
     # by feature key (insertion sort; a block holds a handful of rows).
     start = 0
@@ -261,13 +257,11 @@ def _mesh(part, mesh, mbuf, counts, k, pair_params, dt, stats, fstats):
     n_old = counts[1]
     carry_history(old_p[:n_old], old_key[:n_old], old_hist[:n_old], new_p[:k], new_key[:k],
                   new_hist[:k])
-    stats[S_SLIDING] += law_hertz_mindlin_wall(rows[:k], new_p, new_w, ones, new_ov, new_nrm,
-                                               new_pt, pos, vel, omega, quat, mass, inertia,
-                                               r_eq, material_id, wall_vel, wall_material,
-                                               pair_params, new_hist, dt, force, torque)
     wall_total[:, :] = 0.0
-    reduce_wall_forces(new_p, new_w, rows[:k], force, torque, force_total, torque_total,
-                       wall_total)
+    stats[S_SLIDING] += wall_rows(k, new_p, new_w, new_ov, new_nrm, new_pt, pos, vel, omega, quat,
+                                  mass, inertia, r_eq, material_id, wall_vel, wall_material,
+                                  pair_params, new_hist, dt, force_total, torque_total,
+                                  wall_total, blk)
     stats[S_WALL_CONTACTS] += k
     _note_walls(k, new_p, new_w, new_ov, r_eq, WORST_MESH, stats, fstats)
     for r in range(k):
@@ -317,15 +311,16 @@ def _evaluate(part, shp, pose, pairs, pscr, planes, pbuf, mesh, mbuf, counts, bu
     if pairs[0].shape[0]:
         _pairs(part, shp, pose, pairs, pscr, pair_params, tol, max_iter, dt, stats, fstats)
     if planes[0].shape[0]:
-        _planes(part, planes, pbuf, counts, k_planes, pair_params, dt, stats, fstats)
+        _planes(part, planes, pbuf, counts, k_planes, pair_params, dt, stats, fstats,
+                pscr[-1][0])
     else:
         counts[0] = 0
     if mesh[18].shape[0]:
         stats[S_FAILURES] += mesh_failures
-        _mesh(part, mesh, mbuf, counts, k_mesh, pair_params, dt, stats, fstats)
+        _mesh(part, mesh, mbuf, counts, k_mesh, pair_params, dt, stats, fstats, pscr[-1][0])
     else:
         counts[1] = 0
-        mbuf[25][:, :] = 0.0  # no wall is loaded
+        mbuf[-1][:, :] = 0.0  # no wall is loaded
     stats[S_SUM_FAILURES] += stats[S_FAILURES]
     stats[S_SUM_ITERATIONS] += stats[S_ITERATIONS]
     return RUN_DONE
