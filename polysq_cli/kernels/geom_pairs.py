@@ -43,7 +43,7 @@ from polysq_cli.kernels.geom_sq import contact_sq
 from polysq_cli.kernels.quat import rot_apply, rot_apply_t
 
 
-@jit
+@jit(inline="always")
 def _frame(k, i, j, origin, rot, shape_id, semi_axes, blockiness, r_bound):
     """Normalised pair frame: O_i at 0, lengths / L. Returns (sep, L, Oj, Ri, Rj, si, sj, n...)."""
     si_ = shape_id[i]
@@ -67,14 +67,14 @@ def _frame(k, i, j, origin, rot, shape_id, semi_axes, blockiness, r_bound):
             blockiness[sj_, 0], blockiness[sj_, 1])
 
 
-@jit
+@jit(inline="always")
 def _warm_guess(k, hist, Ri, L):
     """Warm-start point (normalised world frame) from the history stored in body i's frame."""
     x, y, z = rot_apply(Ri, hist[k, H_X0_X] / L, hist[k, H_X0_Y] / L, hist[k, H_X0_Z] / L)
     return hist[k, H_WARM] > 0.5, (x, y, z), hist[k, H_MU], int(hist[k, H_OCT])
 
 
-@jit
+@jit(inline="always")
 def _store(k, i, st, touching, ov, nx, ny, nz, X, mu, octp, it, L, Ri, origin, hist, touch,
            overlap, normal, point, status, iters):
     status[k] = st
@@ -99,12 +99,12 @@ def _store(k, i, st, touching, ov, nx, ny, nz, X, mu, octp, it, L, Ri, origin, h
         hist[k, H_WARM] = 0.0
 
 
-@jit
+@jit(inline="always")
 def _certified(k, i, j, path, hist):
     return hist[k, H_SEP] > path[i] + path[j]
 
 
-@jit
+@jit(inline="always")
 def _certify(k, i, j, gap, L, path, hist):
     """Keep the separation ``gap`` (normalised) proven at this pose, less 1e-9 L for round-off,
     as a certificate (0: none)."""
@@ -113,7 +113,7 @@ def _certify(k, i, j, gap, L, path, hist):
     hist[k, H_SEP] = c if slack > 0.0 and finite(c) else 0.0
 
 
-@jit
+@jit(inline="always")
 def _apart(k, status, touch, overlap, iters):
     """A certified pair: apart, no solve; its warm start (if any) is kept for when the
     certificate runs out."""
@@ -123,7 +123,7 @@ def _apart(k, status, touch, overlap, iters):
     iters[k] = 0
 
 
-@jit
+@jit(inline="always")
 def _separated(k, status, touch, overlap, iters, hist):
     status[k] = ST_SEPARATED
     touch[k] = False
@@ -177,12 +177,17 @@ def geom_sphere_sphere(rows, pair_i, pair_j, origin, rot, shape_id, semi_axes, b
     return 0
 
 
-@jit(parallel=True)
-def geom_sq_sq(rows, pair_i, pair_j, origin, rot, shape_id, semi_axes, blockiness, r_bound,
-               path, hist, tol, max_iter, touch, overlap, normal, point, status, iters):
-    """Symmetric superquadrics and ellipsoids (one body each, no octant logic)."""
+@jit
+def _newton_rows(a, b, polysq, rows, pair_i, pair_j, origin, rot, shape_id, semi_axes,
+                 blockiness, r_bound, path, hist, tol, max_iter, touch, overlap, normal, point,
+                 status, iters):
+    """Rows rows[a:b] of a Newton class: symmetric superquadrics and ellipsoids (``contact_sq``)
+    or poly-superquadrics (``polysq``: ``contact_polysq``). Returns the failed solves. (One
+    serial loop per chunk of rows, so that the row helpers, which take arrays, are inlined:
+    numba cannot inline them into a parallel loop, and a call with arrays costs about 7
+    arguments per array.)"""
     failures = 0
-    for m in numba.prange(rows.shape[0]):
+    for m in range(a, b):
         k = rows[m]
         i = pair_i[k]
         j = pair_j[k]
@@ -195,42 +200,56 @@ def geom_sq_sq(rows, pair_i, pair_j, origin, rot, shape_id, semi_axes, blockines
             _apart(k, status, touch, overlap, iters)
             continue
         warm, Xw, muw, octw = _warm_guess(k, hist, Ri, L)
-        st, touching, ov, nx, ny, nz, X, mu, it, gap = contact_sq(
-            (0.0, 0.0, 0.0), Ri, si, n1i, n2i, Oj, Rj, sj, n1j, n2j, warm, Xw, muw, tol,
-            max_iter)
-        if st != ST_CONVERGED:
-            failures += 1
-        _certify(k, i, j, gap, L, path, hist)
-        _store(k, i, st, touching, ov, nx, ny, nz, X, mu, 0, it, L, Ri, origin, hist, touch,
-               overlap, normal, point, status, iters)
-    return failures
-
-
-@jit(parallel=True)
-def geom_polysq_polysq(rows, pair_i, pair_j, origin, rot, shape_id, semi_axes, blockiness,
-                       r_bound, path, hist, tol, max_iter, touch, overlap, normal, point, status,
-                       iters):
-    """Poly-superquadrics: octant OBBs, octant-pair Newton, octant check (geom_polysq)."""
-    failures = 0
-    for m in numba.prange(rows.shape[0]):
-        k = rows[m]
-        i = pair_i[k]
-        j = pair_j[k]
-        sep, L, Oj, Ri, Rj, si, sj, n1i, n2i, n1j, n2j = _frame(
-            k, i, j, origin, rot, shape_id, semi_axes, blockiness, r_bound)
-        if sep:
-            _separated(k, status, touch, overlap, iters, hist)
-            continue
-        if _certified(k, i, j, path, hist):
-            _apart(k, status, touch, overlap, iters)
-            continue
-        warm, Xw, muw, octw = _warm_guess(k, hist, Ri, L)
-        st, touching, ov, nx, ny, nz, X, mu, octp, it, tried, gap = contact_polysq(
-            (0.0, 0.0, 0.0), Ri, si, n1i, n2i, Oj, Rj, sj, n1j, n2j, warm, Xw, muw, octw, tol,
-            max_iter)
+        if polysq:
+            st, touching, ov, nx, ny, nz, X, mu, octp, it, tried, gap = contact_polysq(
+                (0.0, 0.0, 0.0), Ri, si, n1i, n2i, Oj, Rj, sj, n1j, n2j, warm, Xw, muw, octw,
+                tol, max_iter)
+        else:
+            st, touching, ov, nx, ny, nz, X, mu, it, gap = contact_sq(
+                (0.0, 0.0, 0.0), Ri, si, n1i, n2i, Oj, Rj, sj, n1j, n2j, warm, Xw, muw, tol,
+                max_iter)
+            octp = 0
         if st != ST_CONVERGED:
             failures += 1
         _certify(k, i, j, gap, L, path, hist)
         _store(k, i, st, touching, ov, nx, ny, nz, X, mu, octp, it, L, Ri, origin, hist,
                touch, overlap, normal, point, status, iters)
     return failures
+
+
+# Chunks of rows per Newton kernel call: enough for the threads to share uneven solves.
+ROW_CHUNKS = 64
+
+
+@jit(parallel=True)
+def _newton_chunks(polysq, rows, pair_i, pair_j, origin, rot, shape_id, semi_axes, blockiness,
+                   r_bound, path, hist, tol, max_iter, touch, overlap, normal, point, status,
+                   iters):
+    n = rows.shape[0]
+    chunks = min(n, ROW_CHUNKS)
+    failures = 0
+    for c in numba.prange(chunks):
+        failures += _newton_rows(c * n // chunks, (c + 1) * n // chunks, polysq, rows, pair_i,
+                                 pair_j, origin, rot, shape_id, semi_axes, blockiness, r_bound,
+                                 path, hist, tol, max_iter, touch, overlap, normal, point,
+                                 status, iters)
+    return failures
+
+
+@jit(refcounted=True)
+def geom_sq_sq(rows, pair_i, pair_j, origin, rot, shape_id, semi_axes, blockiness, r_bound,
+               path, hist, tol, max_iter, touch, overlap, normal, point, status, iters):
+    """Symmetric superquadrics and ellipsoids (one body each, no octant logic)."""
+    return _newton_chunks(False, rows, pair_i, pair_j, origin, rot, shape_id, semi_axes,
+                          blockiness, r_bound, path, hist, tol, max_iter, touch, overlap, normal,
+                          point, status, iters)
+
+
+@jit(refcounted=True)
+def geom_polysq_polysq(rows, pair_i, pair_j, origin, rot, shape_id, semi_axes, blockiness,
+                       r_bound, path, hist, tol, max_iter, touch, overlap, normal, point, status,
+                       iters):
+    """Poly-superquadrics: octant OBBs, octant-pair Newton, octant check (geom_polysq)."""
+    return _newton_chunks(True, rows, pair_i, pair_j, origin, rot, shape_id, semi_axes,
+                          blockiness, r_bound, path, hist, tol, max_iter, touch, overlap, normal,
+                          point, status, iters)
