@@ -17,6 +17,13 @@ reference counts alone, and two threads counting the same arrays contend for the
 Serial kernels are therefore compiled without it (numba's ``_nrt=False``); such a kernel cannot
 allocate arrays, which the compiler reports. Parallel kernels keep it (their scheduling
 allocates), as do serial kernels that allocate or call parallel ones (``refcounted=True``).
+
+Calls with arrays. Even without reference counts, a call passes about 7 scalars per array
+argument, and LLVM does not inline the larger helpers: hot helpers that take arrays are marked
+``inline="always"`` (numba inlines them itself) where that was measured to pay. numba cannot do
+so inside a ``prange`` loop (its array analysis fails), so a parallel kernel whose rows need
+such helpers runs ``prange`` over chunks of rows, each chunk one serial function with the
+helpers inlined (``geom_pairs._newton_rows``, ``geom_mesh._particle_range``).
 """
 
 import numba
