@@ -577,57 +577,25 @@ def _rolling_row(k, hist, f, n, w_rel, delta, r_eff, e_star, nu, mu_r, dt):
     return m
 
 
-@jit
-def _clear_row(k, hist, out0, out1, out2):
-    """A row without contact: no springs, no force, no torques."""
+@jit(inline="always")
+def clear_springs(k, hist):
+    """Row k without contact: no tangential and no rolling spring."""
     hist[k, H_SHEAR_X] = 0.0
     hist[k, H_SHEAR_Y] = 0.0
     hist[k, H_SHEAR_Z] = 0.0
     hist[k, H_ROLL_X] = 0.0
     hist[k, H_ROLL_Y] = 0.0
     hist[k, H_ROLL_Z] = 0.0
+
+
+@jit
+def _clear_row(k, hist, out0, out1, out2):
+    """A row without contact: no springs, no force, no torques."""
+    clear_springs(k, hist)
     for d in range(3):
         out0[k, d] = 0.0
         out1[k, d] = 0.0
         out2[k, d] = 0.0
-
-
-@jit(inline="always")
-def pair_law_row(k, i, j, delta, nx, ny, nz, px, py, pz, pos, vel, omega, quat, mass, inertia,
-                 r_eq, material_id, pair_params, hist, dt):
-    """One touching particle-particle row of ``law_hertz_mindlin`` (overlap delta > 0, unit
-    normal n from i to j, contact point p): its springs in ``hist`` row k updated, and
-    (force on j, torque on i, torque on j, sliding) returned, the torques about the mass
-    centres with the rolling torque included."""
-    vix, viy, viz = _point_velocity(vel, omega, pos, i, px, py, pz)
-    vjx, vjy, vjz = _point_velocity(vel, omega, pos, j, px, py, pz)
-    ri = r_eq[i]
-    rj = r_eq[j]
-    mi = mass[i]
-    mj = mass[j]
-    e_star, mu_s, mu_r, c_n, c_t, nu, tension, cmass, roll = _params(
-        pair_params, material_id[i], material_id[j])
-    m_red = mi * mj / (mi + mj)
-    m_damp = m_red
-    if cmass:
-        m_damp = 1.0 / (_body_point_mass(pos, quat, inertia, mass, i, px, py, pz, nx, ny, nz)
-                        + _body_point_mass(pos, quat, inertia, mass, j, px, py, pz, nx, ny, nz))
-    w_rel = (omega[i, 0] - omega[j, 0], omega[i, 1] - omega[j, 1], omega[i, 2] - omega[j, 2])
-    r_red = ri * rj / (ri + rj)
-    f, mri, mrj, s, sliding = hertz_mindlin(
-        delta, (nx, ny, nz), (vjx - vix, vjy - viy, vjz - viz), w_rel,
-        m_red, m_damp, r_red, ri, rj, e_star, mu_s, 0.0 if roll else mu_r, c_n, c_t, nu,
-        (hist[k, H_SHEAR_X], hist[k, H_SHEAR_Y], hist[k, H_SHEAR_Z]), dt, tension)
-    if roll:
-        mr = _rolling_row(k, hist, f, (nx, ny, nz), w_rel, delta, r_red, e_star, nu, mu_r, dt)
-        mri = (mr[0] * ri / r_red, mr[1] * ri / r_red, mr[2] * ri / r_red)
-        mrj = (-mr[0] * rj / r_red, -mr[1] * rj / r_red, -mr[2] * rj / r_red)
-    _store_spring(k, hist, s)
-    cx, cy, cz = _cross(px - pos[i, 0], py - pos[i, 1], pz - pos[i, 2], -f[0], -f[1], -f[2])
-    ti = (cx + mri[0], cy + mri[1], cz + mri[2])
-    cx, cy, cz = _cross(px - pos[j, 0], py - pos[j, 1], pz - pos[j, 2], f[0], f[1], f[2])
-    tj = (cx + mrj[0], cy + mrj[1], cz + mrj[2])
-    return f, ti, tj, sliding
 
 
 @jit(parallel=True)
@@ -672,21 +640,52 @@ def law_hertz_mindlin(rows, pair_i, pair_j, touch, overlap, normal, point, pos, 
         if not (touch[k] and overlap[k] > 0.0):
             _clear_row(k, hist, force, torque_i, torque_j)
             continue
-        f, ti, tj, sliding = pair_law_row(
-            k, pair_i[k], pair_j[k], overlap[k], normal[k, 0], normal[k, 1], normal[k, 2],
-            point[k, 0], point[k, 1], point[k, 2], pos, vel, omega, quat, mass, inertia, r_eq,
-            material_id, pair_params, hist, dt)
+        i = pair_i[k]
+        j = pair_j[k]
+        px = point[k, 0]
+        py = point[k, 1]
+        pz = point[k, 2]
+        vix, viy, viz = _point_velocity(vel, omega, pos, i, px, py, pz)
+        vjx, vjy, vjz = _point_velocity(vel, omega, pos, j, px, py, pz)
+        ri = r_eq[i]
+        rj = r_eq[j]
+        mi = mass[i]
+        mj = mass[j]
+        e_star, mu_s, mu_r, c_n, c_t, nu, tension, cmass, roll = _params(
+            pair_params, material_id[i], material_id[j])
+        m_red = mi * mj / (mi + mj)
+        nx = normal[k, 0]
+        ny = normal[k, 1]
+        nz = normal[k, 2]
+        m_damp = m_red
+        if cmass:
+            m_damp = 1.0 / (_body_point_mass(pos, quat, inertia, mass, i, px, py, pz, nx, ny, nz)
+                            + _body_point_mass(pos, quat, inertia, mass, j, px, py, pz, nx, ny, nz))
+        w_rel = (omega[i, 0] - omega[j, 0], omega[i, 1] - omega[j, 1], omega[i, 2] - omega[j, 2])
+        r_red = ri * rj / (ri + rj)
+        f, mri, mrj, s, sliding = hertz_mindlin(
+            overlap[k], (nx, ny, nz), (vjx - vix, vjy - viy, vjz - viz), w_rel,
+            m_red, m_damp, r_red, ri, rj, e_star, mu_s, 0.0 if roll else mu_r, c_n, c_t, nu,
+            (hist[k, H_SHEAR_X], hist[k, H_SHEAR_Y], hist[k, H_SHEAR_Z]), dt, tension)
+        if roll:
+            mr = _rolling_row(k, hist, f, (nx, ny, nz), w_rel, overlap[k], r_red, e_star,
+                              nu, mu_r, dt)
+            mri = (mr[0] * ri / r_red, mr[1] * ri / r_red, mr[2] * ri / r_red)
+            mrj = (-mr[0] * rj / r_red, -mr[1] * rj / r_red, -mr[2] * rj / r_red)
         if sliding:
             n_sliding += 1
+        _store_spring(k, hist, s)
         force[k, 0] = f[0]
         force[k, 1] = f[1]
         force[k, 2] = f[2]
-        torque_i[k, 0] = ti[0]
-        torque_i[k, 1] = ti[1]
-        torque_i[k, 2] = ti[2]
-        torque_j[k, 0] = tj[0]
-        torque_j[k, 1] = tj[1]
-        torque_j[k, 2] = tj[2]
+        cx, cy, cz = _cross(px - pos[i, 0], py - pos[i, 1], pz - pos[i, 2], -f[0], -f[1], -f[2])
+        torque_i[k, 0] = cx + mri[0]
+        torque_i[k, 1] = cy + mri[1]
+        torque_i[k, 2] = cz + mri[2]
+        cx, cy, cz = _cross(px - pos[j, 0], py - pos[j, 1], pz - pos[j, 2], f[0], f[1], f[2])
+        torque_j[k, 0] = cx + mrj[0]
+        torque_j[k, 1] = cy + mrj[1]
+        torque_j[k, 2] = cz + mrj[2]
     return n_sliding
 
 

@@ -29,13 +29,11 @@ import numba
 import numpy as np
 
 from polysq_cli.kernels._jit import jit
-from polysq_cli.kernels.constants import (H_ROLL_X, H_ROLL_Y, H_ROLL_Z, H_SHEAR_X, H_SHEAR_Y,
-                                          H_SHEAR_Z, H_WARM, ST_CONVERGED, ST_SEPARATED,
-                                          ST_SINGULAR)
+from polysq_cli.kernels.constants import H_WARM, ST_CONVERGED, ST_SEPARATED, ST_SINGULAR
 from polysq_cli.kernels.geom_pairs import sphere_gap
 from polysq_cli.kernels.law_hertz_mindlin import (LAW_BLOCK, block_gather, block_gather_wall,
                                                   block_result, block_result_wall,
-                                                  hertz_mindlin_block)
+                                                  clear_springs, hertz_mindlin_block)
 
 # part_stats columns of each half
 PS_CONTACTS = 0
@@ -47,13 +45,17 @@ N_PART_STATS = 5
 
 
 @jit(inline="always")
-def _no_springs(k, hist):
-    hist[k, H_SHEAR_X] = 0.0
-    hist[k, H_SHEAR_Y] = 0.0
-    hist[k, H_SHEAR_Z] = 0.0
-    hist[k, H_ROLL_X] = 0.0
-    hist[k, H_ROLL_Y] = 0.0
-    hist[k, H_ROLL_Z] = 0.0
+def _add(total, r, v):
+    total[r, 0] += v[0]
+    total[r, 1] += v[1]
+    total[r, 2] += v[2]
+
+
+@jit(inline="always")
+def _sub(total, r, v):
+    total[r, 0] -= v[0]
+    total[r, 1] -= v[1]
+    total[r, 2] -= v[2]
 
 
 @jit
@@ -65,18 +67,10 @@ def _flush(blk, cnt, pair_i, pair_j, pos, omega, r_eq, hist, dt, force_total, to
     for t in range(cnt):
         k, i, j, f, ti, tj, slides = block_result(blk, t, pair_i, pair_j, pos, omega, r_eq,
                                                   hist, dt)
-        force_total[i, 0] -= f[0]
-        force_total[i, 1] -= f[1]
-        force_total[i, 2] -= f[2]
-        force_total[j, 0] += f[0]
-        force_total[j, 1] += f[1]
-        force_total[j, 2] += f[2]
-        torque_total[i, 0] += ti[0]
-        torque_total[i, 1] += ti[1]
-        torque_total[i, 2] += ti[2]
-        torque_total[j, 0] += tj[0]
-        torque_total[j, 1] += tj[1]
-        torque_total[j, 2] += tj[2]
+        _sub(force_total, i, f)
+        _add(force_total, j, f)
+        _add(torque_total, i, ti)
+        _add(torque_total, j, tj)
         if slides:
             sliding += 1
     return sliding
@@ -106,7 +100,7 @@ def _half(a, b, fused, rows, pair_i, pair_j, origin, shape_id, semi_axes, touch,
                 touch[k] = False
                 overlap[k] = 0.0
                 hist[k, H_WARM] = 0.0
-                _no_springs(k, hist)
+                clear_springs(k, hist)
                 continue
             s = ri / (ri + rj)
             delta = ri + rj - d
@@ -122,7 +116,7 @@ def _half(a, b, fused, rows, pair_i, pair_j, origin, shape_id, semi_axes, touch,
         else:
             n_iter += iters[k]
             if not touch[k]:
-                _no_springs(k, hist)
+                clear_springs(k, hist)
                 continue
             delta = overlap[k]
             nx = normal[k, 0]
@@ -137,7 +131,7 @@ def _half(a, b, fused, rows, pair_i, pair_j, origin, shape_id, semi_axes, touch,
             best = ratio
             worst = k
         if not delta > 0.0:
-            _no_springs(k, hist)
+            clear_springs(k, hist)
             continue
         block_gather(blk, cnt, k, i, j, delta, nx, ny, nz, px, py, pz, pos, vel, omega, quat,
                      mass, inertia, r_eq, material_id, pair_params, hist)
@@ -220,16 +214,9 @@ def _flush_walls(blk, cnt, wall_p, wall_w, pos, omega, r_eq, hist, dt, force_tot
     sliding = 0
     for t in range(cnt):
         k, p, f, tp, slides = block_result_wall(blk, t, wall_p, pos, omega, r_eq, hist, dt)
-        w = wall_w[k]
-        force_total[p, 0] += f[0]
-        force_total[p, 1] += f[1]
-        force_total[p, 2] += f[2]
-        torque_total[p, 0] += tp[0]
-        torque_total[p, 1] += tp[1]
-        torque_total[p, 2] += tp[2]
-        wall_total[w, 0] -= f[0]
-        wall_total[w, 1] -= f[1]
-        wall_total[w, 2] -= f[2]
+        _add(force_total, p, f)
+        _add(torque_total, p, tp)
+        _sub(wall_total, wall_w[k], f)
         if slides:
             sliding += 1
     return sliding
@@ -250,7 +237,7 @@ def wall_rows(k, wall_p, wall_w, overlap, normal, point, pos, vel, omega, quat, 
     cnt = 0
     for r in range(k):
         if not overlap[r] > 0.0:
-            _no_springs(r, hist)
+            clear_springs(r, hist)
             continue
         block_gather_wall(blk, cnt, r, wall_p[r], wall_w[r], overlap[r], normal[r, 0],
                           normal[r, 1], normal[r, 2], point[r, 0], point[r, 1], point[r, 2],

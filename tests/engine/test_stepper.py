@@ -170,8 +170,7 @@ def test_fused_spheres_with_rolling_friction_match_the_python_step(roll_spring):
                         roll_spring=roll_spring)
     scene.pair_params[..., P_CONTACT_MASS] = 1.0
     lattice(scene, 48, (-half, -half, 0.0), (half, half, 0.05), rng, speed=0.5)
-    for p in range(48):  # close packed, so that they touch while still spinning
-        scene.particles.pos[p] *= 0.985
+    scene.particles.pos *= 0.985  # close packed, so that they touch while still spinning
     fused, seen = run_both(scene, [1, 40, 40])
     assert seen > 0
 
