@@ -32,7 +32,21 @@ from polysq_cli.kernels.quat import (equal_moments, quat_mul, quat_normalize, qu
                                     rot_apply_t)
 
 
-@jit
+@jit(inline="always")
+def cos_sin(x):
+    """(cos x, sin x). Below |x| = 0.1 rad (every rotation of a stable step: a particle turns by
+    |omega| dt, about 1e-4 rad in the hopper) by their Taylor series to x^9, whose first omitted
+    terms are below 3e-17 relative (round-off); libm's two calls cost about a third of the
+    integration kernel."""
+    x2 = x * x
+    if x2 < 0.01:
+        return (1.0 - x2 * (0.5 - x2 * (1.0 / 24.0 - x2 * (1.0 / 720.0 - x2 * (1.0 / 40320.0)))),
+                x * (1.0 - x2 * (1.0 / 6.0 - x2 * (1.0 / 120.0 - x2 * (1.0 / 5040.0 - x2 * (
+                    1.0 / 362880.0))))))
+    return math.cos(x), math.sin(x)
+
+
+@jit(inline="always")
 def free_rotation(axis, h, inertia_k, qw, qx, qy, qz, lx, ly, lz):
     """Exact flow of the free rotor T_k = L_k^2 / (2 I_k) about one principal axis.
 
@@ -61,10 +75,9 @@ def free_rotation(axis, h, inertia_k, qw, qx, qy, qz, lx, ly, lz):
         theta = ly * h / inertia_k
     else:
         theta = lz * h / inertia_k
-    c = math.cos(theta)
-    s = math.sin(theta)
-    ch = math.cos(0.5 * theta)
-    sh = math.sin(0.5 * theta)
+    ch, sh = cos_sin(0.5 * theta)
+    c = 1.0 - 2.0 * sh * sh
+    s = 2.0 * sh * ch
     # Hamilton product q * (ch, sh e_k) written out for each axis.
     if axis == 0:
         return (qw * ch - qx * sh, qx * ch + qw * sh, qy * ch + qz * sh, qz * ch - qy * sh,
@@ -76,7 +89,7 @@ def free_rotation(axis, h, inertia_k, qw, qx, qy, qz, lx, ly, lz):
             c * lx + s * ly, c * ly - s * lx, lz)
 
 
-@jit
+@jit(inline="always")
 def no_squish_rotate(dt, qw, qx, qy, qz, lx, ly, lz, i1, i2, i3):
     """Free-rotation part of one NO_SQUISH step (PHYSICS.md §8, step 2 and 3).
 
@@ -107,7 +120,7 @@ def no_squish_rotate(dt, qw, qx, qy, qz, lx, ly, lz, i1, i2, i3):
     return qw, qx, qy, qz, lx, ly, lz
 
 
-@jit
+@jit(inline="always")
 def isotropic_rotate(dt, qw, qx, qy, qz, lx, ly, lz, i_iso):
     """Exact free rotation of a body with equal principal moments (a sphere, a cube-like sq).
 
@@ -120,13 +133,13 @@ def isotropic_rotate(dt, qw, qx, qy, qz, lx, ly, lz, i_iso):
     norm = math.sqrt(lx * lx + ly * ly + lz * lz)
     if norm == 0.0:
         return qw, qx, qy, qz
-    half = 0.5 * norm * dt / i_iso
-    c = math.cos(half)
-    s = math.sin(half) / norm
-    return quat_normalize(*quat_mul(c, s * lx, s * ly, s * lz, qw, qx, qy, qz))
+    c, s = cos_sin(0.5 * norm * dt / i_iso)
+    s /= norm
+    qw, qx, qy, qz = quat_mul(c, s * lx, s * ly, s * lz, qw, qx, qy, qz)
+    return quat_normalize(qw, qx, qy, qz)
 
 
-@jit
+@jit(inline="always")
 def body_angular_velocity(qw, qx, qy, qz, lx, ly, lz, i1, i2, i3):
     """World angular velocity omega = A_P (L_b / I) with L_b = A_P^T L.
 
@@ -151,7 +164,7 @@ def body_angular_velocity(qw, qx, qy, qz, lx, ly, lz, i1, i2, i3):
     return rot_apply(A, bx / i1, by / i2, bz / i3)
 
 
-@jit
+@jit(inline="always")
 def rotational_energy(qw, qx, qy, qz, lx, ly, lz, i1, i2, i3):
     """Rotational kinetic energy sum_k L_b,k^2 / (2 I_k), J, of world L (kg m^2/s)."""
     A = quat_to_rot(qw, qx, qy, qz)

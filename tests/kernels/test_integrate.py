@@ -11,7 +11,7 @@ import numba
 import numpy as np
 import pytest
 
-from polysq_cli.kernels.integrate import (angular_velocity, integrate_first_half,
+from polysq_cli.kernels.integrate import (angular_velocity, cos_sin, integrate_first_half,
                                           integrate_second_half, kinetic_energy)
 from polysq_cli.kernels.quat import quat_mul, quat_to_rot
 
@@ -360,3 +360,14 @@ def test_same_bits_on_one_and_many_threads():
         finals.append((b.pos, b.vel, b.quat, b.angmom))
     for x, y in zip(*finals):
         assert np.array_equal(x, y)
+
+
+def test_cos_sin_matches_libm_on_both_sides_of_its_series_range():
+    """The series below |x| = 0.1 and libm above agree with math.cos / math.sin to round-off
+    (a dropped or wrong series term shows at 1e-12 and larger)."""
+    xs = np.concatenate([np.linspace(-0.3, 0.3, 6001), np.geomspace(1e-12, 0.1, 500),
+                         -np.geomspace(1e-12, 0.1, 500), [0.0, 0.0999999, 0.1000001, 2.0]])
+    for x in xs:
+        c, s = cos_sin(x)
+        assert abs(c - math.cos(x)) <= 2.3e-16
+        assert abs(s - math.sin(x)) <= 2.3e-16 * max(abs(math.sin(x)), 1e-300)
