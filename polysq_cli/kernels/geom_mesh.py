@@ -104,8 +104,10 @@ ARC_SAMPLES = 8
 ARC_TOL = 1e-12
 # Longest fan walked round a vertex.
 MAX_FAN = 256
-# Particle chunks of geom_mesh's parallel loop.
-CHUNKS = 256
+# Particle chunks of geom_mesh's parallel loop: few, since each chunk's call passes 30 arrays (16
+# against 256 chunks: the 6000-sphere hopper's mesh geometry 142 -> 110 us on one thread, about
+# 95 -> 78 us on two).
+CHUNKS = 16
 
 _ZERO3 = (0.0, 0.0, 0.0)
 _IDENT = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
@@ -274,7 +276,7 @@ def _tangential_gap(vertices, normals, t, v, x, y, z):
     return math.sqrt(dx * dx + dy * dy + dz * dz)
 
 
-@jit
+@jit(inline="always")
 def _face_claims(t, r, face, O, R, semi, n1, n2, sphere, G, rb, vertices, triangles, normals,
                  tri_active, edge_triangles, triangle_edges, edge_convex, tri_region, edge_owner,
                  coplanar_cos):
@@ -579,7 +581,7 @@ def _put(slot, r, j, overlap, nx, ny, nz, px, py, pz):
     slot[r, j, 6] = pz
 
 
-@jit
+@jit(inline="always")
 def _edge_row(r, t, k, e, c0, c1, cand_tri, O, R, semi, n1, n2, sphere, G, rb, vertices,
               triangles, normals, tri_active, edges, edge_triangles, triangle_edges, edge_convex,
               tri_region, tol, max_iter, face, slot):
@@ -648,7 +650,7 @@ def _edge_row(r, t, k, e, c0, c1, cand_tri, O, R, semi, n1, n2, sphere, G, rb, v
     return failed
 
 
-@jit
+@jit(inline="always")
 def _vertex_row(r, k, v, O, R, semi, n1, n2, sphere, rb, vertices, edges, edge_owner,
                 vertex_edge_start, vertex_edge, tol, max_iter, slot):
     """Vertex v (convex, owned by row r's triangle as its local vertex k): MTD, Voronoi-cone
