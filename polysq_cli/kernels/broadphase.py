@@ -45,7 +45,7 @@ from polysq_cli.kernels._jit import jit
 MAX_CELLS_PER_AXIS = 1 << 20
 
 
-@jit
+@jit(inline="always")
 def _cell_coord(x, lo, inv_h, n):
     """Cell coordinate of the position ``x`` on one axis, clamped to ``[0, n - 1]``.
 
@@ -67,7 +67,7 @@ def _cell_coord(x, lo, inv_h, n):
     return int(v)
 
 
-@jit
+@jit(inline="always")
 def _cell_bucket(ix, iy, iz, key, dense, mask):
     """Bucket of cell ``(ix, iy, iz)`` whose linear key is ``key``.
 
@@ -79,7 +79,7 @@ def _cell_bucket(ix, iy, iz, key, dense, mask):
     return ((ix * 73856093) ^ (iy * 19349663) ^ (iz * 83492791)) & mask
 
 
-@jit
+@jit(inline="always")
 def _scan_slots(t0, t1, key, i, ri, cx, cy, cz, skin, write, offset, sorted_index, sorted_key,
                 sorted_centre, sorted_radius, pair_i, pair_j):
     """Candidates of particle ``i`` among sorted slots ``t0 .. t1 - 1`` of lower rank.
@@ -110,7 +110,7 @@ def _scan_slots(t0, t1, key, i, ri, cx, cy, cz, skin, write, offset, sorted_inde
     return count
 
 
-@jit
+@jit(inline="always")
 def _search_partners(s, write, offset, skin, lo, inv_h, ncell, dense, mask, pad_rel, pad_abs,
                      cell_start, sorted_index, sorted_key, sorted_centre, sorted_radius,
                      pair_i, pair_j):
@@ -177,6 +177,28 @@ def _search_partners(s, write, offset, skin, lo, inv_h, ncell, dense, mask, pad_
                                      cz, skin, write, offset + count, sorted_index, sorted_key,
                                      sorted_centre, sorted_radius, pair_i, pair_j)
     return count
+
+
+# Slot chunks of the parallel searches: each chunk is one serial loop with the search inlined
+# (kernels._jit: a call per particle passing these arrays cost more than the search itself).
+SEARCH_CHUNKS = 64
+
+
+@jit
+def _search_range(s0, s1, write, skin, lo, inv_h, ncell, dense, mask, pad_rel, pad_abs,
+                  cell_start, sorted_index, sorted_key, sorted_centre, sorted_radius,
+                  partner_offset, pair_i, pair_j):
+    """``_search_partners`` for sorted slots s0 .. s1 - 1: without ``write`` their counts go to
+    ``partner_offset[s + 1]``; with it their pairs are written from row ``partner_offset[s]``."""
+    for s in range(s0, s1):
+        if write:
+            _search_partners(s, True, partner_offset[s], skin, lo, inv_h, ncell, dense, mask,
+                             pad_rel, pad_abs, cell_start, sorted_index, sorted_key,
+                             sorted_centre, sorted_radius, pair_i, pair_j)
+        else:
+            partner_offset[s + 1] = _search_partners(
+                s, False, 0, skin, lo, inv_h, ncell, dense, mask, pad_rel, pad_abs, cell_start,
+                sorted_index, sorted_key, sorted_centre, sorted_radius, pair_i, pair_j)
 
 
 @jit
@@ -338,20 +360,21 @@ def broadphase_build(centre, radius, active, skin, cell_size, cell_start, sorted
     # Rounding of cell coordinates is at most a few ulps of the coordinates and of the grid index.
     pad_rel = 1e-9
     pad_abs = 1e-9 * h + 1e-12 * abs_max
-    for s in numba.prange(n_active):
-        partner_offset[s + 1] = _search_partners(
-            s, False, 0, skin, lo, inv_h, ncell, dense, mask, pad_rel, pad_abs, cell_start,
-            sorted_index, sorted_key, sorted_centre, sorted_radius, pair_i, pair_j)
+    chunks = min(n_active, SEARCH_CHUNKS)
+    for c in numba.prange(chunks):
+        _search_range(c * n_active // chunks, (c + 1) * n_active // chunks, False, skin, lo,
+                      inv_h, ncell, dense, mask, pad_rel, pad_abs, cell_start, sorted_index,
+                      sorted_key, sorted_centre, sorted_radius, partner_offset, pair_i, pair_j)
     partner_offset[0] = 0
     for s in range(n_active):
         partner_offset[s + 1] += partner_offset[s]
     n_pairs = partner_offset[n_active]
     if n_pairs > capacity:
         return n_pairs
-    for s in numba.prange(n_active):
-        _search_partners(
-            s, True, partner_offset[s], skin, lo, inv_h, ncell, dense, mask, pad_rel, pad_abs,
-            cell_start, sorted_index, sorted_key, sorted_centre, sorted_radius, pair_i, pair_j)
+    for c in numba.prange(chunks):
+        _search_range(c * n_active // chunks, (c + 1) * n_active // chunks, True, skin, lo,
+                      inv_h, ncell, dense, mask, pad_rel, pad_abs, cell_start, sorted_index,
+                      sorted_key, sorted_centre, sorted_radius, partner_offset, pair_i, pair_j)
     # LSD order: stable by j, then stable by i, gives (i, j) lexicographic order.
     _counting_sort_pairs(1, pair_i, pair_j, spare_i, spare_j, n_pairs, n, partner_offset)
     _counting_sort_pairs(0, spare_i, spare_j, pair_i, pair_j, n_pairs, n, partner_offset)
