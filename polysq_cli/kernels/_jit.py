@@ -23,7 +23,12 @@ argument, and LLVM does not inline the larger helpers: hot helpers that take arr
 ``inline="always"`` (numba inlines them itself) where that was measured to pay. numba cannot do
 so inside a ``prange`` loop (its array analysis fails), so a parallel kernel whose rows need
 such helpers runs ``prange`` over chunks of rows, each chunk one serial function with the
-helpers inlined (``geom_pairs._newton_rows``, ``geom_mesh._particle_range``).
+helpers inlined (``geom_pairs._newton_rows``, ``geom_mesh._particle_range``,
+``broadphase._search_range``). Scalar helpers with branches and several return statements are
+not inlined by LLVM either: the per-particle rotation helpers of ``integrate`` are marked too
+(the angular velocity of 6000 spheres went 44 -> 10 us). Marking the Newton solver's scalar
+helpers (``shapefn``, ``geom_sq``) changed nothing measurable and only lengthened compiling, so
+they are left as they are.
 """
 
 import numba
