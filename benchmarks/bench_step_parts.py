@@ -1,0 +1,178 @@
+"""Where one step of the 6000-sphere hopper goes: each kernel of a force evaluation timed alone.
+
+    .venv/bin/python benchmarks/bench_step_parts.py [--threads 1,2] [--discharge 1000]
+        [--reps 200] [--steps 300]
+
+The bed of ``bench_peer_liggghts`` (``sphere_theta30_full.yaml``, packed once and cached under
+``runs/peer_liggghts``) discharges for ``--discharge`` steps; then each kernel the stepper calls
+in a step (``kernels.stepper``) runs ``--reps`` times on that frozen state, and ``--steps`` real
+steps are timed with ``engine.forces.advance``. The state is restored after every kernel that
+changes it. The sum of the kernels is below the real step: the real step also rebuilds the
+neighbour lists now and then, returns to Python between calls, and its kernels evict each
+other's data from the caches, which a kernel repeated on one state does not see.
+
+Timings scatter between processes on a shared machine (up to 1.7 x here): run it more than
+once and compare the minima of runs made the same way.
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import sys
+import time
+from pathlib import Path
+
+import numba
+import numpy as np
+
+import polysq_cli  # noqa: F401  (before numba.set_num_threads: it picks the OpenMP layer)
+from polysq_cli.engine import forces
+from polysq_cli.engine.scene import scene_from_case
+from polysq_cli.io.checkpoint import load_checkpoint
+from polysq_cli.kernels import stepper
+from polysq_cli.kernels.broadphase import needs_rebuild
+from polysq_cli.pipeline.runner import stage_hashes
+
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE))
+import bench_peer_liggghts as peer  # noqa: E402
+
+
+@numba.njit
+def _first(reps, dt, part, g):
+    pos, vel, quat, angmom, ft, tt, omega, mass, inertia = part[:9]
+    for _ in range(reps):
+        stepper.integrate_first_half(dt, pos, vel, quat, angmom, ft, tt, mass, inertia, part[12],
+                                     g)
+
+
+@numba.njit
+def _second(reps, dt, part, g):
+    for _ in range(reps):
+        stepper.integrate_second_half(dt, part[1], part[3], part[4], part[5], part[7], part[12],
+                                      g)
+
+
+@numba.njit
+def _omega(reps, part):
+    for _ in range(reps):
+        stepper.angular_velocity(part[2], part[3], part[8], part[6])
+
+
+@numba.njit
+def _pose(reps, part, shp, pose):
+    for _ in range(reps):
+        stepper.geometric_pose(part[0], part[2], part[11], shp[4], shp[5], pose[0], pose[1])
+
+
+@numba.njit
+def _rebuild_test(reps, pose, build, active, skin):
+    s = 0
+    for _ in range(reps):
+        s += needs_rebuild(pose[0], build[0], active, build[1], skin)
+    return s
+
+
+@numba.njit
+def _mesh_geometry(reps, part, shp, pose, mesh, mbuf, tol, max_iter):
+    k = 0
+    for _ in range(reps):
+        k = stepper._mesh_geometry(part, shp, pose, mesh, mbuf, tol, max_iter)[0]
+    return k
+
+
+@numba.njit
+def _pairs(reps, part, shp, pose, pairs, pscr, params, tol, max_iter, dt, stats, fstats):
+    for _ in range(reps):
+        stepper._pairs(part, shp, pose, pairs, pscr, params, tol, max_iter, dt, stats, fstats)
+
+
+@numba.njit
+def _mesh_law(reps, part, mesh, mbuf, counts, k, params, dt, stats, fstats, blk):
+    for _ in range(reps):
+        stepper._mesh(part, mesh, mbuf, counts, k, params, dt, stats, fstats, blk)
+
+
+def discharging_hopper(steps: int):
+    """The packed 6000-sphere bed with the gate open, after ``steps`` discharge steps."""
+    case = peer.with_output(peer.load(peer.FULL_THROUGHPUT), peer.ROOT / "runs" / "peer_liggghts")
+    packed = peer.polysq_pack(case)
+    scene = scene_from_case(case)
+    load_checkpoint(packed, scene, config_hash=stage_hashes(case)[0], stage=case.stages[0].name)
+    scene.walls.set_active("gate", False)
+    forces.advance(scene, steps)
+    return scene
+
+
+def parts(scene, reps: int, steps: int) -> list[tuple[str, float]]:
+    """(kernel, µs per call) of one force evaluation, then the real step."""
+    run = forces._Run(scene)
+    run.call(1, np.inf)
+    run = forces._Run(scene)
+    part, shp, pose = run.part, run.shp, run.pose
+    saved = [a.copy() for a in part[:4]] + [run.pairs[2].copy()]
+
+    def restore():
+        for a, b in zip(part[:4] + (run.pairs[2],), saved):
+            a[:] = b
+
+    stats = np.zeros(stepper.N_STATS, np.int64)
+    fstats = np.zeros(stepper.N_FSTATS)
+    g = tuple(float(x) for x in scene.gravity)
+    dt, tol, mi = scene.dt, scene.newton_tol, scene.newton_max_iter
+    k_mesh = _mesh_geometry(1, part, shp, pose, run.mesh, run.mbuf, tol, mi)
+    counts = run.counts.copy()
+    kernels = [
+        ("first half step", lambda r: _first(r, dt, part, g)),
+        ("angular velocity", lambda r: _omega(r, part)),
+        ("geometric pose", lambda r: _pose(r, part, shp, pose)),
+        ("rebuild test", lambda r: _rebuild_test(r, pose, run.build, part[12], scene.skin)),
+        ("mesh geometry", lambda r: _mesh_geometry(r, part, shp, pose, run.mesh, run.mbuf, tol,
+                                                   mi)),
+        ("pairs", lambda r: _pairs(r, part, shp, pose, run.pairs, run.pscr, scene.pair_params,
+                                   tol, mi, dt, stats, fstats)),
+        ("mesh law and sums", lambda r: _mesh_law(r, part, run.mesh, run.mbuf, counts, k_mesh,
+                                                  scene.pair_params, dt, stats, fstats,
+                                                  run.pscr[-1][0])),
+        ("second half step", lambda r: _second(r, dt, part, g)),
+    ]
+    out = []
+    for name, f in kernels:
+        f(1)
+        restore()
+        t = time.perf_counter()
+        f(reps)
+        out.append((name, (time.perf_counter() - t) / reps * 1e6))
+        restore()
+    out.append(("sum of the kernels", sum(v for _, v in out)))
+    real = copy.deepcopy(scene)
+    forces.advance(real, 20)
+    t = time.perf_counter()
+    forces.advance(real, steps)
+    out.append(("real step (advance)", (time.perf_counter() - t) / steps * 1e6))
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--threads", default="1,2")
+    ap.add_argument("--discharge", type=int, default=1000, help="discharge steps before timing")
+    ap.add_argument("--reps", type=int, default=200)
+    ap.add_argument("--steps", type=int, default=300, help="real steps timed")
+    a = ap.parse_args()
+    threads = [int(t) for t in a.threads.split(",")]
+    scene = discharging_hopper(a.discharge)
+    print(f"6000-sphere hopper after {a.discharge} discharge steps: "
+          f"{int(scene.particles.active.sum())} active, {scene.contacts.pair_i.size} pair rows")
+    table = {}
+    for t in threads:
+        numba.set_num_threads(t)
+        table[t] = parts(scene, a.reps, a.steps)
+    print(f"{'kernel':22s}" + "".join(f"  {t} thr us" for t in threads))
+    for row, (name, _) in enumerate(table[threads[0]]):
+        print(f"{name:22s}" + "".join(f"  {table[t][row][1]:8.1f}" for t in threads))
+
+
+if __name__ == "__main__":
+    main()
