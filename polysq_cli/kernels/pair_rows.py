@@ -87,6 +87,9 @@ def _half(a, b, fused, rows, pair_i, pair_j, origin, shape_id, semi_axes, touch,
     best = -1.0
     worst = -1
     cnt = 0
+    # Lever arms: a sphere's mass centre is its geometric origin, bit for bit (kernels.pose), and
+    # the fused pass reads origin already.
+    lever = origin if fused else pos
     for m in range(a, b):
         k = rows[m]
         i = pair_i[k]
@@ -133,15 +136,15 @@ def _half(a, b, fused, rows, pair_i, pair_j, origin, shape_id, semi_axes, touch,
         if not delta > 0.0:
             clear_springs(k, hist)
             continue
-        block_gather(blk, cnt, k, i, j, delta, nx, ny, nz, px, py, pz, pos, vel, omega, quat,
+        block_gather(blk, cnt, k, i, j, delta, nx, ny, nz, px, py, pz, lever, vel, omega, quat,
                      mass, inertia, r_eq, material_id, pair_params, hist)
         cnt += 1
         if cnt == LAW_BLOCK:
-            sliding += _flush(blk, cnt, pair_i, pair_j, pos, omega, r_eq, hist, dt, force_total,
-                              torque_total)
+            sliding += _flush(blk, cnt, pair_i, pair_j, lever, omega, r_eq, hist, dt,
+                              force_total, torque_total)
             cnt = 0
     if cnt:
-        sliding += _flush(blk, cnt, pair_i, pair_j, pos, omega, r_eq, hist, dt, force_total,
+        sliding += _flush(blk, cnt, pair_i, pair_j, lever, omega, r_eq, hist, dt, force_total,
                           torque_total)
     part_stats[q, PS_CONTACTS] = contacts
     part_stats[q, PS_ITERATIONS] = n_iter
