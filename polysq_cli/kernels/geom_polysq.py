@@ -88,8 +88,9 @@ def contact_polysq(Oi, Ri, semi_i, n1i, n2i, Oj, Rj, semi_j, n1j, n2j, warm, Xw,
                    tol, max_iter):
     """Contact of two poly-superquadrics (normalised lengths, see geom_sq).
 
-    Order: the no-contact certificates of geom_sq (body boxes, centre line); Newton on the warm
-    octant pair, which ends the search when its solution passes the octant check; otherwise the
+    Order: without a warm start the no-contact certificates of geom_sq (body boxes, centre
+    line; skipped for a warm pair as in ``contact_sq``); Newton on the warm octant pair, which
+    ends the search when its solution passes the octant check; otherwise the
     octant-box SAT (a second certificate) and Newton per surviving octant pair, the pair holding
     the segment guess first, accepting the first solution that passes the octant check;
     finally the rescue of geom_sq (separation along the last normal, else the dual solve on the
@@ -99,9 +100,11 @@ def contact_polysq(Oi, Ri, semi_i, n1i, n2i, Oj, Rj, semi_j, n1j, n2j, warm, Xw,
     Returns (status, touching, overlap, nx, ny, nz, X, mu, oct_pair, iterations, pairs_tried,
     gap), gap > 0 the separation proven for a pair apart (normalised; 0 when none was measured).
     """
-    sep, gap = no_contact(Oi, Ri, semi_i, n1i, n2i, Oj, Rj, semi_j, n1j, n2j)
-    if sep:
-        return CONVERGED, False, 0.0, 0.0, 0.0, 0.0, Oi, math.nan, -1, 0, 0, gap
+    gap = 0.0
+    if not warm:
+        sep, gap = no_contact(Oi, Ri, semi_i, n1i, n2i, Oj, Rj, semi_j, n1j, n2j)
+        if sep:
+            return CONVERGED, False, 0.0, 0.0, 0.0, 0.0, Oi, math.nan, -1, 0, 0, gap
     iters = 0
     tried = 0
     found = -1
