@@ -171,3 +171,37 @@ def test_a_pair_driven_into_contact_is_never_hidden(name):
         if a["touch"][0]:
             assert h_cert[0, H_SEP] == 0.0 and h_cert[0, H_WARM] == 1.0
     assert used >= 20 and touched >= 20, (used, touched)
+
+
+@pytest.mark.parametrize("name", sorted(SHAPES))
+def test_a_warm_pair_driven_apart_is_found_apart_as_a_cold_one(name):
+    """Body j leaves body i in 400 small steps while both spin. A warm-started pair skips the
+    no-contact certificates and must find the separation through its midway point: at every step
+    the same touch and overlap (1e-9 relative) as a cold solve (fresh history, the certificates
+    first), and the warm path was taken on both sides of the separation."""
+    make, kernel = SHAPES[name]
+    shape = make()
+    r = shape.bounding_radius
+    rng = np.random.default_rng(5)
+    pair_i, pair_j = np.array([0], np.int64), np.array([1], np.int64)
+    quats = unit_quats(rng, 2)
+    spin = [axis_angle(rng.normal(size=3), 5e-4) for _ in range(2)]
+    u = rng.normal(size=3)
+    u /= np.linalg.norm(u)
+    no_path = np.full(2, np.nan)
+    h_warm = np.zeros((1, N_HIST))
+    warm_touching = warm_apart = 0
+    for k in range(400):
+        d = (1.0 + 1.3 * k / 399) * r
+        origin = np.array([np.zeros(3), d * u])
+        quats = np.array([quat_mul(*spin[m], *quats[m]) for m in range(2)])
+        rots = np.array([rot(q) for q in quats])
+        was_warm = h_warm[0, H_WARM] == 1.0
+        a = call(kernel, shape, origin, rots, no_path, h_warm, pair_i, pair_j)
+        b = call(kernel, shape, origin, rots, no_path, np.zeros((1, N_HIST)), pair_i, pair_j)
+        assert a["touch"][0] == b["touch"][0], k
+        assert math.isclose(a["overlap"][0], b["overlap"][0], rel_tol=1e-9, abs_tol=1e-18), k
+        if was_warm:
+            warm_touching += bool(a["touch"][0])
+            warm_apart += not a["touch"][0] and d < 2.0 * r
+    assert warm_touching >= 20 and warm_apart >= 5, (warm_touching, warm_apart)
