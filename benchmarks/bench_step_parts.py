@@ -1,10 +1,11 @@
-"""Where one step of the 6000-sphere hopper goes: each kernel of a force evaluation timed alone.
+"""Where one step of a sphere hopper goes: each kernel of a force evaluation timed alone.
 
     .venv/bin/python benchmarks/bench_step_parts.py [--threads 1,2] [--discharge 1000]
-        [--reps 200] [--steps 300]
+        [--reps 200] [--steps 300] [--case sphere_theta30_full.yaml]
 
-The bed of ``bench_peer_liggghts`` (``sphere_theta30_full.yaml``, packed once and cached under
-``runs/peer_liggghts``) discharges for ``--discharge`` steps; then each kernel the stepper calls
+The bed of ``bench_peer_liggghts`` (``--case``: a case of ``benchmarks/peers/liggghts``, by
+default ``sphere_theta30_full.yaml``, packed once and cached under ``runs/peer_liggghts``)
+discharges for ``--discharge`` steps; then each kernel the stepper calls
 in a step (``kernels.stepper``) runs ``--reps`` times on that frozen state, and ``--steps`` real
 steps are timed with ``engine.forces.advance``. The state is restored after every kernel that
 changes it. The sum of the kernels is below the real step: the real step also rebuilds the
@@ -94,9 +95,9 @@ def _mesh_law(reps, part, mesh, mbuf, counts, k, params, dt, stats, fstats, blk)
         stepper._mesh(part, mesh, mbuf, counts, k, params, dt, stats, fstats, blk)
 
 
-def discharging_hopper(steps: int):
-    """The packed 6000-sphere bed with the gate open, after ``steps`` discharge steps."""
-    case = peer.with_output(peer.load(peer.FULL_THROUGHPUT), peer.ROOT / "runs" / "peer_liggghts")
+def discharging_hopper(steps: int, case_file: Path = peer.FULL_THROUGHPUT):
+    """The packed bed of ``case_file`` with the gate open, after ``steps`` discharge steps."""
+    case = peer.with_output(peer.load(case_file), peer.ROOT / "runs" / "peer_liggghts")
     packed = peer.polysq_pack(case)
     scene = scene_from_case(case)
     load_checkpoint(packed, scene, config_hash=stage_hashes(case)[0], stage=case.stages[0].name)
@@ -160,10 +161,12 @@ def main() -> None:
     ap.add_argument("--discharge", type=int, default=1000, help="discharge steps before timing")
     ap.add_argument("--reps", type=int, default=200)
     ap.add_argument("--steps", type=int, default=300, help="real steps timed")
+    ap.add_argument("--case", default=peer.FULL_THROUGHPUT.name,
+                    help="case file in benchmarks/peers/liggghts")
     a = ap.parse_args()
     threads = [int(t) for t in a.threads.split(",")]
-    scene = discharging_hopper(a.discharge)
-    print(f"6000-sphere hopper after {a.discharge} discharge steps: "
+    scene = discharging_hopper(a.discharge, peer.PEER / a.case)
+    print(f"{a.case}, hopper after {a.discharge} discharge steps: "
           f"{int(scene.particles.active.sum())} active, {scene.contacts.pair_i.size} pair rows")
     table = {}
     for t in threads:
