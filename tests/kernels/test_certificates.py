@@ -137,6 +137,19 @@ def test_certified_pairs_are_apart_after_random_motions(name):
     assert np.array_equal(with_cert["hist"][kept], expected_hist[kept])
 
 
+def _spinning_pair(seed, distances):
+    """Two bodies spinning about random axes (5e-4 rad per step), body j at each distance in
+    turn along a random direction from body i: yields (step, distance, origins, rotations)."""
+    rng = np.random.default_rng(seed)
+    quats = unit_quats(rng, 2)
+    spin = [axis_angle(rng.normal(size=3), 5e-4) for _ in range(2)]
+    u = rng.normal(size=3)
+    u /= np.linalg.norm(u)
+    for k, d in enumerate(distances):
+        quats = np.array([quat_mul(*spin[m], *quats[m]) for m in range(2)])
+        yield k, d, np.array([np.zeros(3), d * u]), np.array([rot(q) for q in quats])
+
+
 @pytest.mark.parametrize("name", sorted(SHAPES))
 def test_a_pair_driven_into_contact_is_never_hidden(name):
     """Body j approaches body i in 400 small steps while both spin; each step updates the
@@ -146,21 +159,12 @@ def test_a_pair_driven_into_contact_is_never_hidden(name):
     shape = make()
     table = Shapes.from_shapes([shape])
     r = shape.bounding_radius
-    rng = np.random.default_rng(3)
     pair_i, pair_j = np.array([0], np.int64), np.array([1], np.int64)
-    quats = unit_quats(rng, 2)
-    spin = [axis_angle(rng.normal(size=3), 5e-4) for _ in range(2)]
-    u = rng.normal(size=3)
-    u /= np.linalg.norm(u)
     path = np.full(2, np.nan)
     ref_o, ref_r = np.full((2, 3), np.nan), np.full((2, 9), np.nan)
     h_cert, h_full = np.zeros((1, N_HIST)), np.zeros((1, N_HIST))
     used = touched = 0
-    for k in range(400):
-        d = (2.3 - 0.9 * k / 399) * r
-        origin = np.array([np.zeros(3), d * u])
-        quats = np.array([quat_mul(*spin[m], *quats[m]) for m in range(2)])
-        rots = np.array([rot(q) for q in quats])
+    for k, d, origin, rots in _spinning_pair(3, (2.3 - 0.9 * np.arange(400) / 399) * r):
         pose_path(origin, rots, np.zeros(2, np.int64), table.r_bound, path, ref_o, ref_r)
         used += bool(h_cert[0, H_SEP] > path.sum())
         a = call(kernel, shape, origin, rots, path, h_cert, pair_i, pair_j)
@@ -182,20 +186,11 @@ def test_a_warm_pair_driven_apart_is_found_apart_as_a_cold_one(name):
     make, kernel = SHAPES[name]
     shape = make()
     r = shape.bounding_radius
-    rng = np.random.default_rng(5)
     pair_i, pair_j = np.array([0], np.int64), np.array([1], np.int64)
-    quats = unit_quats(rng, 2)
-    spin = [axis_angle(rng.normal(size=3), 5e-4) for _ in range(2)]
-    u = rng.normal(size=3)
-    u /= np.linalg.norm(u)
     no_path = np.full(2, np.nan)
     h_warm = np.zeros((1, N_HIST))
     warm_touching = warm_apart = 0
-    for k in range(400):
-        d = (1.0 + 1.3 * k / 399) * r
-        origin = np.array([np.zeros(3), d * u])
-        quats = np.array([quat_mul(*spin[m], *quats[m]) for m in range(2)])
-        rots = np.array([rot(q) for q in quats])
+    for k, d, origin, rots in _spinning_pair(5, (1.0 + 1.3 * np.arange(400) / 399) * r):
         was_warm = h_warm[0, H_WARM] == 1.0
         a = call(kernel, shape, origin, rots, no_path, h_warm, pair_i, pair_j)
         b = call(kernel, shape, origin, rots, no_path, np.zeros((1, N_HIST)), pair_i, pair_j)
