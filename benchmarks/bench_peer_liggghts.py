@@ -368,21 +368,28 @@ def polysq_pack(case) -> Path:
             / f"01_{case.stages[0].name}" / "final.h5")
 
 
+def packed_scene(case):
+    """A scene of ``case`` holding its packed bed (``polysq_pack``), the gate still closed."""
+    from polysq_cli.engine.scene import scene_from_case
+    from polysq_cli.io.checkpoint import load_checkpoint
+    from polysq_cli.pipeline.runner import stage_hashes
+
+    scene = scene_from_case(case)
+    load_checkpoint(polysq_pack(case), scene, config_hash=stage_hashes(case)[0],
+                    stage=case.stages[0].name)
+    return scene
+
+
 def polysq_throughput(case, steps: int) -> dict:
     """Time ``steps`` discharge steps from the packed bed (kernels loaded beforehand)."""
     import copy
 
-    from polysq_cli.engine.scene import scene_from_case
     from polysq_cli.engine.step import advance
     from polysq_cli.geometry.mesh import orifice_z
-    from polysq_cli.io.checkpoint import load_checkpoint
-    from polysq_cli.pipeline.runner import stage_hashes
     from polysq_cli.pipeline.stages import Counters, StageWriters, run_discharge
     from polysq_cli.state.particles import ACTIVE
 
-    final = polysq_pack(case)
-    scene = scene_from_case(case)
-    load_checkpoint(final, scene, config_hash=stage_hashes(case)[0], stage=case.stages[0].name)
+    scene = packed_scene(case)
     warm = copy.deepcopy(scene)  # load every compiled kernel (numba cache) outside the timing
     warm.walls.set_active("gate", False)
     advance(warm, 3)

@@ -29,11 +29,8 @@ import numpy as np
 
 import polysq_cli  # noqa: F401  (before numba.set_num_threads: it picks the OpenMP layer)
 from polysq_cli.engine import forces
-from polysq_cli.engine.scene import scene_from_case
-from polysq_cli.io.checkpoint import load_checkpoint
 from polysq_cli.kernels import stepper
 from polysq_cli.kernels.broadphase import needs_rebuild
-from polysq_cli.pipeline.runner import stage_hashes
 
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
@@ -98,9 +95,7 @@ def _mesh_law(reps, part, mesh, mbuf, counts, k, params, dt, stats, fstats, blk)
 def discharging_hopper(steps: int, case_file: Path = peer.FULL_THROUGHPUT):
     """The packed bed of ``case_file`` with the gate open, after ``steps`` discharge steps."""
     case = peer.with_output(peer.load(case_file), peer.ROOT / "runs" / "peer_liggghts")
-    packed = peer.polysq_pack(case)
-    scene = scene_from_case(case)
-    load_checkpoint(packed, scene, config_hash=stage_hashes(case)[0], stage=case.stages[0].name)
+    scene = peer.packed_scene(case)
     scene.walls.set_active("gate", False)
     forces.advance(scene, steps)
     return scene
