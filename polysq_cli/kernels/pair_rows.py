@@ -14,12 +14,17 @@ Within a half, each touching row's law inputs are gathered into a block of ``LAW
 Sphere pairs only (``fused``): the closed-form geometry (``geom_pairs.sphere_gap``) is done in
 the same pass, row by row, instead of by ``geom_pairs.geom_sphere_sphere`` beforehand: a sphere
 contact costs little more than moving its rows through memory, so it pays for one pass only. Per
-row it then writes touch, overlap, status and iters as that kernel does (the counters and the
-stress benchmark read them), not the normal and point.
+row it writes only touch (nothing after the pass reads a sphere row's overlap, status or
+iterations, and the pass counts its contacts itself); it leaves the normal, point, overlap,
+status and iters arrays as they were.
 
 Springs (H_SHEAR_*, H_ROLL_*) are cleared on rows that do not touch, as ``law_hertz_mindlin``
-clears them; H_WARM is the geometry's (the fused pass sets it to 0 where apart, as
-``geom_sphere_sphere`` does).
+clears them; H_WARM is the geometry's (the fused pass keeps it 0, as ``geom_sphere_sphere``
+does). The fused pass reads touch first: a row that did not touch at its last evaluation has
+zero springs already and is not cleared again. Clearing them is what cost most on the rows
+apart: their history rows (13 columns, megabytes in a large bed) are otherwise never loaded.
+So on entry touch[k] must be True wherever the row's springs may be non-zero: the caller sets
+every row True when the pair list or its arrays are new (``engine.forces``).
 
 ``wall_rows`` does the same for the particle-wall rows of a step (planes or mesh walls), serially
 in row order (a step has far fewer of them), adding each wall's load to its total.
@@ -29,7 +34,6 @@ import numba
 import numpy as np
 
 from polysq_cli.kernels._jit import jit
-from polysq_cli.kernels.constants import H_WARM, ST_CONVERGED, ST_SEPARATED, ST_SINGULAR
 from polysq_cli.kernels.geom_pairs import sphere_gap
 from polysq_cli.kernels.law_hertz_mindlin import (LAW_BLOCK, block_gather, block_gather_wall,
                                                   block_result, block_result_wall,
@@ -96,20 +100,15 @@ def _half(a, b, fused, rows, pair_i, pair_j, origin, shape_id, semi_axes, touch,
         j = pair_j[k]
         if fused:
             dx, dy, dz, d, ri, rj = sphere_gap(i, j, origin, shape_id, semi_axes)
-            iters[k] = 0
             if d >= ri + rj or d == 0.0:
                 # Coincident centres have no normal (the instability guard reports the overlap).
-                status[k] = ST_SINGULAR if d == 0.0 else ST_SEPARATED
-                touch[k] = False
-                overlap[k] = 0.0
-                hist[k, H_WARM] = 0.0
-                clear_springs(k, hist)
+                if touch[k]:
+                    touch[k] = False
+                    clear_springs(k, hist)
                 continue
             s = ri / (ri + rj)
             delta = ri + rj - d
-            status[k] = ST_CONVERGED
             touch[k] = True
-            overlap[k] = delta
             nx = dx / d
             ny = dy / d
             nz = dz / d
@@ -167,7 +166,7 @@ def pair_rows(fused, rows, pair_i, pair_j, origin, shape_id, semi_axes, touch, o
     pair_i, pair_j : (C,) int64. origin : (N, 3) geometric origins (m); shape_id : (N,) int64;
     semi_axes : (S, 6) (column 0 a sphere's radius, m): the fused geometry's.
     touch, overlap, normal, point, status, iters : the geometry of each row (geom_pairs): read,
-    or, fused, written (touch, overlap, status, iters).
+    or, fused, touch read and written (module docstring) and the others left alone.
     pos, vel, omega, quat, mass, inertia, r_eq, material_id, pair_params, hist, dt : as in
     ``law_hertz_mindlin``.
     force_total, torque_total : (N, 3), accumulated into (not cleared).

@@ -35,7 +35,7 @@ Statistics of the last step and sums over the call go to ``stats`` (int64, ``S_*
 
 from polysq_cli.kernels._jit import jit
 from polysq_cli.kernels.broadphase import needs_rebuild
-from polysq_cli.kernels.constants import ELLIPSOID, POLYSQ, SPHERE, SQ, ST_SEPARATED
+from polysq_cli.kernels.constants import ELLIPSOID, POLYSQ, SPHERE, SQ
 from polysq_cli.kernels.geom_mesh import geom_mesh
 from polysq_cli.kernels.geom_pairs import geom_polysq_polysq, geom_sphere_sphere, geom_sq_sq
 from polysq_cli.kernels.geom_wall import geom_planes
@@ -145,13 +145,6 @@ def _pairs(part, shp, pose, pairs, pscr, pair_params, tol, max_iter, dt, stats, 
     pair_i, pair_j, hist, class_rows, class_start, law_rows, path, path_origin, path_rot = pairs
     touch, overlap, normal, point, status, iters, spare_force, spare_torque, part_stats, \
         law_block = pscr
-    m = pair_i.shape[0]
-    if class_rows.shape[0] < m:
-        # Rows of removed particles are not evaluated: they must not count as touching.
-        for k in range(m):
-            touch[k] = False
-            iters[k] = 0
-            status[k] = ST_SEPARATED
     # Sphere rows only: their geometry is done by pair_rows in the same pass.
     fused = class_start[1] == class_start[4]
     failures = 0

@@ -175,6 +175,33 @@ def test_fused_spheres_with_rolling_friction_match_the_python_step(roll_spring):
     assert seen > 0
 
 
+@pytest.mark.parametrize("remove", [False, True])
+def test_fused_pass_clears_the_springs_of_a_pair_come_apart_between_calls(remove):
+    """The fused sphere pass clears a row's springs only where the row touched at its last
+    evaluation (kernels.pair_rows); a new call must not take a row that touched for one that
+    did not, also when removed particles leave rows out of the evaluation."""
+    scene = mixed_box(n=60, seed=3, kinds=("sphere",))
+    advance(scene, 400)
+    c = scene.contacts
+    p = scene.particles
+    shear = np.abs(c.hist[:, 0:3]).sum(axis=1)
+    d = np.linalg.norm(p.pos[c.pair_j] - p.pos[c.pair_i], axis=1)
+    gap = d - scene.shapes.r_bound[p.shape_id[c.pair_i]] - scene.shapes.r_bound[
+        p.shape_id[c.pair_j]]
+    k = int(np.argmax(np.where(gap < 0.0, shear, 0.0)))
+    assert shear[k] > 0.0 and gap[k] < 0.0  # a touching row with a spring
+    i, j = int(c.pair_i[k]), int(c.pair_j[k])
+    if remove:
+        p.status[[m for m in range(p.n) if m not in (i, j)][0]] = DISCHARGED
+    n = (p.pos[j] - p.pos[i]) / d[k]
+    p.pos[j] += n * (-gap[k] + 1e-7)  # just apart: no neighbour rebuild
+    rebuilds = c.rebuilds
+    advance(scene, 1)
+    assert c.rebuilds == rebuilds
+    assert (c.pair_i[k], c.pair_j[k]) == (i, j)
+    assert not c.hist[k, 0:3].any()
+
+
 def test_hopper_mesh_with_the_gate_removed_matches_the_python_step():
     scene = hopper_scene()
 
