@@ -4,7 +4,14 @@
         [--shapes sphere,sq_sphere,ellipsoid,cube,pebble] [--steps 400] [--scaling]
 
 A bed of N particles (d_eq = 5 mm, Table 3 material with e = 0.5) is dropped from a loose
-lattice into a box of planes with a floor and settles for ``--settle`` s; then ``--steps`` steps
+lattice into a box of planes with a floor, collapses for ``--settle`` s and then comes to rest
+at 1 g: it runs on until the particles' mean speed is below ``--rest-speed`` (checked every
+0.01 s, for at most ``--max-rest`` s; 0 skips this). Without that the beds of 1500 were timed
+still falling into place, with half their final contacts or fewer (cube-like: 0.57 contacts per
+particle at 0.04 s, 2.49 at rest), so the near misses of a loose heap, not the contacts of a
+bed, set the cost per contact. A bed at rest is kept under ``--bed-cache`` (by shape, N and the
+settling options; delete it, or pass ``--bed-cache ''``, to settle anew), so that later runs,
+and runs of other commits, time the same bed. Then ``--steps`` steps
 are timed with the production step (``engine.step.advance``: poses, broad phase, contact
 geometry, law, walls, integration). Reported per shape and thread count: µs per step,
 particle-steps/s, contacts per particle, and ns per contact (step time / contacts: everything
@@ -18,7 +25,9 @@ from __future__ import annotations
 
 import argparse
 import math
+import pickle
 import time
+from pathlib import Path
 
 import numba
 import numpy as np
@@ -83,6 +92,43 @@ def settle(scene: Scene, seconds: float) -> None:
     advance(scene, max(1, int(0.25 * seconds / scene.dt)))
 
 
+def mean_speed(scene: Scene) -> float:
+    """Mean speed of the particles, m/s."""
+    return float(np.linalg.norm(scene.particles.vel, axis=1).mean())
+
+
+def come_to_rest(scene: Scene, speed: float, max_seconds: float) -> None:
+    """Run at the scene's gravity, 0.01 s at a time, until the mean speed is below ``speed``
+    or ``max_seconds`` have passed."""
+    block = max(1, int(0.01 / scene.dt))
+    t_end = scene.time + max_seconds
+    while mean_speed(scene) >= speed and scene.time < t_end:
+        advance(scene, block)
+
+
+def bed_at_rest(name: str, n: int, seconds: float, speed: float, max_rest: float,
+                cache: str) -> Scene:
+    """``bed`` after ``settle`` and ``come_to_rest``, loaded from the cache folder when it
+    holds it (saved there otherwise)."""
+    path = None
+    if cache:
+        path = Path(cache) / f"{name}_{n}_settle{seconds:g}_rest{speed:g}_{max_rest:g}.pkl"
+        if path.exists():
+            with path.open("rb") as f:
+                return pickle.load(f)
+    scene = bed(name, n)
+    settle(scene, seconds)
+    if speed > 0.0:
+        come_to_rest(scene, speed, max_rest)
+    if path is not None:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_suffix(".tmp")
+        with tmp.open("wb") as f:
+            pickle.dump(scene, f)
+        tmp.replace(path)
+    return scene
+
+
 def time_steps(scene: Scene, steps: int) -> tuple[float, float]:
     """Seconds per step and mean contacts (particle pairs + walls) over ``steps`` steps."""
     contacts = []
@@ -102,6 +148,11 @@ def main() -> None:
     ap.add_argument("--shapes", default="sphere,sq_sphere,ellipsoid,cube,pebble")
     ap.add_argument("--threads", default="1,2")
     ap.add_argument("--settle", type=float, default=0.04, help="s of settling before timing")
+    ap.add_argument("--rest-speed", type=float, default=1e-3,
+                    help="m/s: settle on at 1 g until the mean speed is below this (0: no)")
+    ap.add_argument("--max-rest", type=float, default=0.5, help="s: at most this much more")
+    ap.add_argument("--bed-cache", default="runs/bench_beds",
+                    help="folder of the beds at rest ('': none)")
     ap.add_argument("--steps", type=int, default=400)
     ap.add_argument("--scaling", default="", metavar="SHAPE:N,N,...;SHAPE:...",
                     help="cost per particle-step against N, e.g. 'sphere:1000,4000,16000,64000'")
@@ -110,11 +161,12 @@ def main() -> None:
     print(f"numba {numba.__version__}, threading layer via NUMBA_THREADING_LAYER="
           f"{numba.config.THREADING_LAYER}, max threads {numba.config.NUMBA_NUM_THREADS}")
     print(f"{'shape':10s} {'N':>6s} {'thr':>3s} {'us/step':>9s} {'psteps/s':>10s} "
-          f"{'cont/p':>6s} {'ns/contact':>10s} {'py ovh':>7s}")
+          f"{'cont/p':>6s} {'ns/contact':>10s} {'py ovh':>7s}  bed: settled for, mean speed")
     for name in args.shapes.split(","):
-        scene = bed(name, args.particles)
+        scene = bed_at_rest(name, args.particles, args.settle, args.rest_speed, args.max_rest,
+                            args.bed_cache)
+        bed_note = f"  {scene.time:.3f} s, {mean_speed(scene):.1e} m/s"
         tiny = bed(name, 8)
-        settle(scene, args.settle)
         settle(tiny, 0.002)
         for th in threads:
             numba.set_num_threads(th)
@@ -123,7 +175,7 @@ def main() -> None:
             n = scene.particles.n
             print(f"{name:10s} {n:6d} {th:3d} {per_step * 1e6:9.0f} {n / per_step:10.3g} "
                   f"{contacts / n:6.2f} {per_step / max(contacts, 1) * 1e9:10.0f} "
-                  f"{fixed / per_step:7.1%}", flush=True)
+                  f"{fixed / per_step:7.1%}{bed_note}", flush=True)
     for spec in filter(None, args.scaling.split(";")):
         name, counts = spec.split(":")
         numba.set_num_threads(threads[-1])
