@@ -1,13 +1,18 @@
-"""Where one step of a sphere hopper goes: each kernel of a force evaluation timed alone.
+"""Where one step goes: each kernel of a force evaluation timed alone, for a sphere hopper or
+a settled bed.
 
     .venv/bin/python benchmarks/bench_step_parts.py [--threads 1,2] [--discharge 1000]
-        [--reps 200] [--steps 300] [--case sphere_theta30_full.yaml]
+        [--reps 200] [--steps 300] [--case sphere_theta30_full.yaml] [--bed SHAPE]
 
 The bed of ``bench_peer_liggghts`` (``--case``: a case of ``benchmarks/peers/liggghts``, by
 default ``sphere_theta30_full.yaml``, packed once and cached under ``runs/peer_liggghts``)
-discharges for ``--discharge`` steps; then each kernel the stepper calls
-in a step (``kernels.stepper``) runs ``--reps`` times on that frozen state, and ``--steps`` real
-steps are timed with ``engine.forces.advance``. The state is restored after every kernel that
+discharges for ``--discharge`` steps; or, with ``--bed`` (sphere, sq_sphere, ellipsoid, cube,
+pebble), the 1500-particle bed at rest of ``bench_throughput`` (its default options, from its
+cache). Then each kernel the stepper calls in a step (``kernels.stepper``) runs ``--reps``
+times on that frozen state, and ``--steps`` real steps are timed with
+``engine.forces.advance``. "pair law" is the law and sums alone (``pair_rows`` after the
+geometry; where every pair is a sphere pair, with the sphere geometry, as in the step): the
+pairs' geometry is the difference. The state is restored after every kernel that
 changes it. The sum of the kernels is below the real step: the real step also rebuilds the
 neighbour lists now and then, returns to Python between calls, and its kernels evict each
 other's data from the caches, which a kernel repeated on one state does not see.
@@ -31,6 +36,7 @@ import polysq_cli  # noqa: F401  (before numba.set_num_threads: it picks the Ope
 from polysq_cli.engine import forces
 from polysq_cli.kernels import stepper
 from polysq_cli.kernels.broadphase import needs_rebuild
+from polysq_cli.kernels.pair_rows import pair_rows
 
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
@@ -65,6 +71,12 @@ def _pose(reps, part, shp, pose):
 
 
 @numba.njit
+def _pose_path(reps, part, shp, pose, pairs):
+    for _ in range(reps):
+        stepper.pose_path(pose[0], pose[1], part[11], shp[3], pairs[6], pairs[7], pairs[8])
+
+
+@numba.njit
 def _rebuild_test(reps, pose, build, active, skin):
     s = 0
     for _ in range(reps):
@@ -87,9 +99,34 @@ def _pairs(reps, part, shp, pose, pairs, pscr, params, tol, max_iter, dt, stats,
 
 
 @numba.njit
+def _pair_law(reps, part, shp, pose, pairs, pscr, params, dt):
+    pos, vel, quat, angmom, ft, tt, omega, mass, inertia, r_eq, material_id, shape_id = part[:12]
+    touch, overlap, normal, point, status, iters, sf, st, ps, lb = pscr
+    fused = pairs[4][1] == pairs[4][4]
+    for _ in range(reps):
+        pair_rows(fused, pairs[5], pairs[0], pairs[1], pose[0], shape_id, shp[1], touch, overlap,
+                  normal, point, status, iters, pos, vel, omega, quat, mass, inertia, r_eq,
+                  material_id, params, pairs[2], dt, ft, tt, sf, st, ps, lb)
+
+
+@numba.njit
 def _mesh_law(reps, part, mesh, mbuf, counts, k, params, dt, stats, fstats, blk):
     for _ in range(reps):
         stepper._mesh(part, mesh, mbuf, counts, k, params, dt, stats, fstats, blk)
+
+
+@numba.njit
+def _plane_geometry(reps, part, shp, pose, planes, pbuf):
+    k = 0
+    for _ in range(reps):
+        k = stepper._plane_geometry(part, shp, pose, planes, pbuf)
+    return k
+
+
+@numba.njit
+def _plane_law(reps, part, planes, pbuf, counts, k, params, dt, stats, fstats, blk):
+    for _ in range(reps):
+        stepper._planes(part, planes, pbuf, counts, k, params, dt, stats, fstats, blk)
 
 
 def discharging_hopper(steps: int, case_file: Path = peer.FULL_THROUGHPUT):
@@ -101,38 +138,62 @@ def discharging_hopper(steps: int, case_file: Path = peer.FULL_THROUGHPUT):
     return scene
 
 
+def settled_bed(shape: str):
+    """The 1500-particle bed at rest of ``bench_throughput`` (its default options)."""
+    import bench_throughput as bt
+    return bt.bed_at_rest(shape, 1500, 0.04, 1e-3, 0.5, str(peer.ROOT / "runs" / "bench_beds"))
+
+
 def parts(scene, reps: int, steps: int) -> list[tuple[str, float]]:
     """(kernel, µs per call) of one force evaluation, then the real step."""
     run = forces._Run(scene)
     run.call(1, np.inf)
     run = forces._Run(scene)
     part, shp, pose = run.part, run.shp, run.pose
-    saved = [a.copy() for a in part[:4]] + [run.pairs[2].copy()]
+    changed = part[:4] + (run.pairs[2], run.pbuf[0], run.pbuf[1], run.pbuf[2]) + \
+        tuple(run.pairs[6:9])
+    saved = [a.copy() for a in changed]
+    counts_saved = run.counts.copy()
 
     def restore():
-        for a, b in zip(part[:4] + (run.pairs[2],), saved):
+        for a, b in zip(changed, saved):
             a[:] = b
+        run.counts[:] = counts_saved
 
     stats = np.zeros(stepper.N_STATS, np.int64)
     fstats = np.zeros(stepper.N_FSTATS)
     g = tuple(float(x) for x in scene.gravity)
     dt, tol, mi = scene.dt, scene.newton_tol, scene.newton_max_iter
     k_mesh = _mesh_geometry(1, part, shp, pose, run.mesh, run.mbuf, tol, mi)
+    k_planes = _plane_geometry(1, part, shp, pose, run.planes, run.pbuf)
     counts = run.counts.copy()
     kernels = [
         ("first half step", lambda r: _first(r, dt, part, g)),
         ("angular velocity", lambda r: _omega(r, part)),
         ("geometric pose", lambda r: _pose(r, part, shp, pose)),
+        ("pose path", lambda r: _pose_path(r, part, shp, pose, run.pairs)),
         ("rebuild test", lambda r: _rebuild_test(r, pose, run.build, part[12], scene.skin)),
         ("mesh geometry", lambda r: _mesh_geometry(r, part, shp, pose, run.mesh, run.mbuf, tol,
                                                    mi)),
         ("pairs", lambda r: _pairs(r, part, shp, pose, run.pairs, run.pscr, scene.pair_params,
                                    tol, mi, dt, stats, fstats)),
+        ("pair law", lambda r: _pair_law(r, part, shp, pose, run.pairs, run.pscr,
+                                         scene.pair_params, dt)),
         ("mesh law and sums", lambda r: _mesh_law(r, part, run.mesh, run.mbuf, counts, k_mesh,
                                                   scene.pair_params, dt, stats, fstats,
                                                   run.pscr[-1][0])),
+        ("plane geometry", lambda r: _plane_geometry(r, part, shp, pose, run.planes, run.pbuf)),
+        ("plane law and sums", lambda r: _plane_law(r, part, run.planes, run.pbuf, run.counts,
+                                                    k_planes, scene.pair_params, dt, stats,
+                                                    fstats, run.pscr[-1][0])),
         ("second half step", lambda r: _second(r, dt, part, g)),
     ]
+    if not run.pairs[6].shape[0]:
+        kernels = [kv for kv in kernels if kv[0] != "pose path"]
+    if not run.has_mesh:
+        kernels = [kv for kv in kernels if not kv[0].startswith("mesh")]
+    if not run.planes[0].shape[0]:
+        kernels = [kv for kv in kernels if not kv[0].startswith("plane")]
     out = []
     for name, f in kernels:
         f(1)
@@ -141,7 +202,7 @@ def parts(scene, reps: int, steps: int) -> list[tuple[str, float]]:
         f(reps)
         out.append((name, (time.perf_counter() - t) / reps * 1e6))
         restore()
-    out.append(("sum of the kernels", sum(v for _, v in out)))
+    out.append(("sum of the kernels", sum(v for k, v in out if k != "pair law")))
     real = copy.deepcopy(scene)
     forces.advance(real, 20)
     t = time.perf_counter()
@@ -158,11 +219,18 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=300, help="real steps timed")
     ap.add_argument("--case", default=peer.FULL_THROUGHPUT.name,
                     help="case file in benchmarks/peers/liggghts")
+    ap.add_argument("--bed", default="", help="a settled bed of bench_throughput instead")
     a = ap.parse_args()
     threads = [int(t) for t in a.threads.split(",")]
-    scene = discharging_hopper(a.discharge, peer.PEER / a.case)
-    print(f"{a.case}, hopper after {a.discharge} discharge steps: "
-          f"{int(scene.particles.active.sum())} active, {scene.contacts.pair_i.size} pair rows")
+    if a.bed:
+        scene = settled_bed(a.bed)
+        print(f"{a.bed} bed of {scene.particles.n} at rest: "
+              f"{scene.contacts.pair_i.size} pair rows")
+    else:
+        scene = discharging_hopper(a.discharge, peer.PEER / a.case)
+        print(f"{a.case}, hopper after {a.discharge} discharge steps: "
+              f"{int(scene.particles.active.sum())} active, {scene.contacts.pair_i.size} pair "
+              "rows")
     table = {}
     for t in threads:
         numba.set_num_threads(t)
