@@ -2,6 +2,7 @@
 
     .venv/bin/python benchmarks/bench_throughput.py [--particles 1500] [--threads 1,2]
         [--shapes sphere,sq_sphere,ellipsoid,cube,pebble] [--steps 400] [--scaling]
+        [--rest-speed 1e-3] [--max-rest 0.5] [--bed-cache runs/bench_beds] [--show-settling]
 
 A bed of N particles (d_eq = 5 mm, Table 3 material with e = 0.5) is dropped from a loose
 lattice into a box of planes with a floor, collapses for ``--settle`` s and then comes to rest
@@ -97,17 +98,22 @@ def mean_speed(scene: Scene) -> float:
     return float(np.linalg.norm(scene.particles.vel, axis=1).mean())
 
 
-def come_to_rest(scene: Scene, speed: float, max_seconds: float) -> None:
+def come_to_rest(scene: Scene, speed: float, max_seconds: float, show: bool = False) -> None:
     """Run at the scene's gravity, 0.01 s at a time, until the mean speed is below ``speed``
-    or ``max_seconds`` have passed."""
+    or ``max_seconds`` have passed; ``show`` prints the contacts per particle and the mean
+    speed after each 0.01 s."""
     block = max(1, int(0.01 / scene.dt))
     t_end = scene.time + max_seconds
     while mean_speed(scene) >= speed and scene.time < t_end:
-        advance(scene, block)
+        st = advance(scene, block)
+        if show:
+            print(f"  settling: t = {scene.time:.3f} s, "
+                  f"{(st.contacts + st.wall_contacts) / scene.particles.n:.2f} contacts/particle, "
+                  f"mean speed {mean_speed(scene):.1e} m/s", flush=True)
 
 
 def bed_at_rest(name: str, n: int, seconds: float, speed: float, max_rest: float,
-                cache: str) -> Scene:
+                cache: str, show: bool = False) -> Scene:
     """``bed`` after ``settle`` and ``come_to_rest``, loaded from the cache folder when it
     holds it (saved there otherwise)."""
     path = None
@@ -119,7 +125,7 @@ def bed_at_rest(name: str, n: int, seconds: float, speed: float, max_rest: float
     scene = bed(name, n)
     settle(scene, seconds)
     if speed > 0.0:
-        come_to_rest(scene, speed, max_rest)
+        come_to_rest(scene, speed, max_rest, show)
     if path is not None:
         path.parent.mkdir(parents=True, exist_ok=True)
         tmp = path.with_suffix(".tmp")
@@ -153,6 +159,8 @@ def main() -> None:
     ap.add_argument("--max-rest", type=float, default=0.5, help="s: at most this much more")
     ap.add_argument("--bed-cache", default="runs/bench_beds",
                     help="folder of the beds at rest ('': none)")
+    ap.add_argument("--show-settling", action="store_true",
+                    help="print contacts per particle and mean speed while a bed settles")
     ap.add_argument("--steps", type=int, default=400)
     ap.add_argument("--scaling", default="", metavar="SHAPE:N,N,...;SHAPE:...",
                     help="cost per particle-step against N, e.g. 'sphere:1000,4000,16000,64000'")
@@ -164,7 +172,7 @@ def main() -> None:
           f"{'cont/p':>6s} {'ns/contact':>10s} {'py ovh':>7s}  bed: settled for, mean speed")
     for name in args.shapes.split(","):
         scene = bed_at_rest(name, args.particles, args.settle, args.rest_speed, args.max_rest,
-                            args.bed_cache)
+                            args.bed_cache, args.show_settling)
         bed_note = f"  {scene.time:.3f} s, {mean_speed(scene):.1e} m/s"
         tiny = bed(name, 8)
         settle(tiny, 0.002)
