@@ -19,7 +19,7 @@ particle-steps/s, contacts per particle, and ns per contact (step time / contact
 included). "Python overhead" is the step time of an 8-particle bed of the same class, the fixed
 per-step cost that does not scale with N, as a share of the N-particle step. ``sq_sphere`` is
 a sphere forced through the superquadric Newton kernel (class SQ). ``--scaling`` times
-beds of growing N (cost per particle-step should stay flat).
+beds of growing N, also at rest (cost per particle-step should stay flat).
 """
 
 from __future__ import annotations
@@ -189,11 +189,12 @@ def main() -> None:
         numba.set_num_threads(threads[-1])
         print(f"\nscaling ({threads[-1]} threads): ns per particle-step")
         for n in map(int, counts.split(",")):
-            scene = bed(name, n)
-            settle(scene, 0.01)
+            scene = bed_at_rest(name, n, args.settle, args.rest_speed, args.max_rest,
+                                args.bed_cache, args.show_settling)
             per_step, contacts = time_steps(scene, max(20, args.steps * 1000 // n))
             print(f"{name:10s} {n:6d} {per_step / n * 1e9:10.0f} ns  "
-                  f"({contacts / n:.2f} contacts/particle)", flush=True)
+                  f"({contacts / n:.2f} contacts/particle; bed settled for {scene.time:.3f} s, "
+                  f"mean speed {mean_speed(scene):.1e} m/s)", flush=True)
 
 
 if __name__ == "__main__":
