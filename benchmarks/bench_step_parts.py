@@ -181,11 +181,11 @@ def parts(scene, reps: int, steps: int) -> list[tuple[str, float]]:
                                          scene.pair_params, dt)),
         ("mesh law and sums", lambda r: _mesh_law(r, part, run.mesh, run.mbuf, counts, k_mesh,
                                                   scene.pair_params, dt, stats, fstats,
-                                                  run.pscr[-1][0])),
+                                                  run.pscr[-1])),
         ("plane geometry", lambda r: _plane_geometry(r, part, shp, pose, run.planes, run.pbuf)),
         ("plane law and sums", lambda r: _plane_law(r, part, run.planes, run.pbuf, run.counts,
                                                     k_planes, scene.pair_params, dt, stats,
-                                                    fstats, run.pscr[-1][0])),
+                                                    fstats, run.pscr[-1])),
         ("second half step", lambda r: _second(r, dt, part, g)),
     ]
     if not run.pairs[6].shape[0]:

@@ -279,7 +279,7 @@ class _Run:
                      _work(s, "plane_p", (k,), np.int64), _work(s, "plane_w", (k,), np.int64),
                      _work(s, "plane_overlap", (k,)), _work(s, "plane_point", (k, 3)),
                      _work(s, "plane_hist", (k, N_HIST)), _work(s, "plane_normal", (k, 3)),
-                     np.zeros((n_planes, 3)))
+                     np.zeros((2, n_planes, 3)))
 
     def _grow_planes(self) -> None:
         """Room for every particle on every plane (always enough), keeping the old list."""
@@ -311,7 +311,7 @@ class _Run:
                      _work(s, "mesh_p", (k,), np.int64), _work(s, "mesh_key", (k,), np.int64),
                      _work(s, "mesh_w", (k,), np.int64), _work(s, "mesh_overlap", (k,)),
                      _work(s, "mesh_normal", (k, 3)), _work(s, "mesh_point", (k, 3)),
-                     _work(s, "mesh_hist", (k, N_HIST)), np.zeros((n_walls, 3)))
+                     _work(s, "mesh_hist", (k, N_HIST)), np.zeros((2, n_walls, 3)))
 
     def _grow_mesh(self) -> None:
         k = self.counts[1]
@@ -331,7 +331,7 @@ class _Run:
         c.mesh_key = self.mbuf[12][:km].copy()
         c.mesh_hist = self.mbuf[13][:km].copy()
         if self.has_mesh:
-            self.scene.wall_force = self.mbuf[-1].copy()
+            self.scene.wall_force = self.mbuf[-1][0].copy()
 
     # -- running --------------------------------------------------------------------------------
     def call(self, n_steps: int, stop_ratio: float) -> tuple[int, int, int, int]:

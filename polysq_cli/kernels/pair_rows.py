@@ -26,8 +26,8 @@ apart: their history rows (13 columns, megabytes in a large bed) are otherwise n
 So on entry touch[k] must be True wherever the row's springs may be non-zero: the caller sets
 every row True when the pair list or its arrays are new (``engine.forces``).
 
-``wall_rows`` does the same for the particle-wall rows of a step (planes or mesh walls), serially
-in row order (a step has far fewer of them), adding each wall's load to its total.
+``wall_rows`` does the same for the particle-wall rows of a step (planes or mesh walls), in two
+halves split at a particle boundary, adding each wall's load to its total.
 """
 
 import numba
@@ -225,19 +225,13 @@ def _flush_walls(blk, cnt, wall_p, wall_w, pos, omega, r_eq, hist, dt, force_tot
 
 
 @jit
-def wall_rows(k, wall_p, wall_w, overlap, normal, point, pos, vel, omega, quat, mass, inertia,
-              r_eq, material_id, wall_vel, wall_material, pair_params, hist, dt, force_total,
-              torque_total, wall_total, blk):
-    """Law and sums of the first k particle-wall rows, in row order (module docstring).
-
-    wall_p, wall_w : (>= k,) int64 particle and wall of each row. overlap (m), normal (unit,
-    from the wall into the particle), point (m): the rows' geometry. pos ... pair_params, dt:
-    as in ``law_hertz_mindlin_wall``; hist : (>= k, N_HIST), the rows' history, springs read
-    and written. force_total, torque_total : (N, 3) and wall_total : (W, 3) (the walls' loads),
-    accumulated into. blk : (B_COLUMNS * LAW_BLOCK,) scratch. Returns the number sliding."""
+def _wall_range(a, b, wall_p, wall_w, overlap, normal, point, pos, vel, omega, quat, mass,
+                inertia, r_eq, material_id, wall_vel, wall_material, pair_params, hist, dt,
+                force_total, torque_total, wall_total, blk):
+    """Rows a .. b - 1 of ``wall_rows`` in order; returns the number sliding."""
     sliding = 0
     cnt = 0
-    for r in range(k):
+    for r in range(a, b):
         if not overlap[r] > 0.0:
             clear_springs(r, hist)
             continue
@@ -253,4 +247,40 @@ def wall_rows(k, wall_p, wall_w, overlap, normal, point, pos, vel, omega, quat, 
     if cnt:
         sliding += _flush_walls(blk, cnt, wall_p, wall_w, pos, omega, r_eq, hist, dt,
                                 force_total, torque_total, wall_total)
+    return sliding
+
+
+@jit(parallel=True)
+def wall_rows(k, wall_p, wall_w, overlap, normal, point, pos, vel, omega, quat, mass, inertia,
+              r_eq, material_id, wall_vel, wall_material, pair_params, hist, dt, force_total,
+              torque_total, wall_total, law_block):
+    """Law and sums of the first k particle-wall rows (module docstring), in two halves split
+    at a particle boundary near k / 2: every row of a particle is in one half, in row order.
+    The walls' loads are the first half's sum plus the second's, on any number of threads.
+
+    wall_p, wall_w : (>= k,) int64 particle and wall of each row, rows grouped by particle.
+    overlap (m), normal (unit, from the wall into the particle), point (m): the rows' geometry.
+    pos ... pair_params, dt: as in ``law_hertz_mindlin_wall``; hist : (>= k, N_HIST), the rows'
+    history, springs read and written. force_total, torque_total : (N, 3), accumulated into.
+    wall_total : (2, W, 3): [0] the walls' loads, accumulated into; [1] scratch. law_block :
+    (2, B_COLUMNS * LAW_BLOCK) scratch. Returns the number sliding."""
+    split = k // 2
+    while 0 < split < k and wall_p[split] == wall_p[split - 1]:
+        split += 1
+    sliding = 0
+    for q in numba.prange(2):
+        if q == 0:
+            sliding += _wall_range(0, split, wall_p, wall_w, overlap, normal, point, pos, vel,
+                                   omega, quat, mass, inertia, r_eq, material_id, wall_vel,
+                                   wall_material, pair_params, hist, dt, force_total,
+                                   torque_total, wall_total[0], law_block[0])
+        else:
+            wall_total[1, :, :] = 0.0
+            sliding += _wall_range(split, k, wall_p, wall_w, overlap, normal, point, pos, vel,
+                                   omega, quat, mass, inertia, r_eq, material_id, wall_vel,
+                                   wall_material, pair_params, hist, dt, force_total,
+                                   torque_total, wall_total[1], law_block[1])
+    for w in range(wall_total.shape[1]):
+        for d in range(3):
+            wall_total[0, w, d] += wall_total[1, w, d]
     return sliding

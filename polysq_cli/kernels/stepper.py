@@ -180,7 +180,7 @@ def _pairs(part, shp, pose, pairs, pscr, pair_params, tol, max_iter, dt, stats, 
 
 
 @jit(refcounted=True)
-def _planes(part, planes, pbuf, counts, k, pair_params, dt, stats, fstats, blk):
+def _planes(part, planes, pbuf, counts, k, pair_params, dt, stats, fstats, law_block):
     """Law and reduction of the ``k`` plane contacts in the ``new`` buffers, history carried
     from the previous step's list (both sorted by (particle, plane))."""
     pos, vel, quat, angmom, force_total, torque_total, omega, mass, inertia, r_eq, material_id, \
@@ -194,11 +194,11 @@ def _planes(part, planes, pbuf, counts, k, pair_params, dt, stats, fstats, blk):
         w = new_w[r]
         for d in range(3):
             new_nrm[r, d] = pl_normal[w, d]
-    plane_total[:, :] = 0.0
+    plane_total[0, :, :] = 0.0
     stats[S_SLIDING] += wall_rows(k, new_p, new_w, new_ov, new_nrm, new_pt, pos, vel, omega, quat,
                                   mass, inertia, r_eq, material_id, pl_velocity, pl_material,
                                   pair_params, new_hist, dt, force_total, torque_total,
-                                  plane_total, blk)
+                                  plane_total, law_block)
     stats[S_WALL_CONTACTS] += k
     _note_walls(k, new_p, new_w, new_ov, r_eq, WORST_PLANE, stats, fstats)
     # The new list becomes the old one.
@@ -211,7 +211,7 @@ def _planes(part, planes, pbuf, counts, k, pair_params, dt, stats, fstats, blk):
 
 
 @jit(refcounted=True)
-def _mesh(part, mesh, mbuf, counts, k, pair_params, dt, stats, fstats, blk):
+def _mesh(part, mesh, mbuf, counts, k, pair_params, dt, stats, fstats, law_block):
     """Law and reduction of the ``k`` mesh contacts in geom_mesh's outputs: sorted by
     (particle, feature key), history carried per (particle, feature) from the last step."""
     pos, vel, quat, angmom, force_total, torque_total, omega, mass, inertia, r_eq, material_id, \
@@ -250,11 +250,11 @@ def _mesh(part, mesh, mbuf, counts, k, pair_params, dt, stats, fstats, blk):
     n_old = counts[1]
     carry_history(old_p[:n_old], old_key[:n_old], old_hist[:n_old], new_p[:k], new_key[:k],
                   new_hist[:k])
-    wall_total[:, :] = 0.0
+    wall_total[0, :, :] = 0.0
     stats[S_SLIDING] += wall_rows(k, new_p, new_w, new_ov, new_nrm, new_pt, pos, vel, omega, quat,
                                   mass, inertia, r_eq, material_id, wall_vel, wall_material,
                                   pair_params, new_hist, dt, force_total, torque_total,
-                                  wall_total, blk)
+                                  wall_total, law_block)
     stats[S_WALL_CONTACTS] += k
     _note_walls(k, new_p, new_w, new_ov, r_eq, WORST_MESH, stats, fstats)
     for r in range(k):
@@ -305,15 +305,15 @@ def _evaluate(part, shp, pose, pairs, pscr, planes, pbuf, mesh, mbuf, counts, bu
         _pairs(part, shp, pose, pairs, pscr, pair_params, tol, max_iter, dt, stats, fstats)
     if planes[0].shape[0]:
         _planes(part, planes, pbuf, counts, k_planes, pair_params, dt, stats, fstats,
-                pscr[-1][0])
+                pscr[-1])
     else:
         counts[0] = 0
     if mesh[18].shape[0]:
         stats[S_FAILURES] += mesh_failures
-        _mesh(part, mesh, mbuf, counts, k_mesh, pair_params, dt, stats, fstats, pscr[-1][0])
+        _mesh(part, mesh, mbuf, counts, k_mesh, pair_params, dt, stats, fstats, pscr[-1])
     else:
         counts[1] = 0
-        mbuf[-1][:, :] = 0.0  # no wall is loaded
+        mbuf[-1][0, :, :] = 0.0  # no wall is loaded
     stats[S_SUM_FAILURES] += stats[S_FAILURES]
     stats[S_SUM_ITERATIONS] += stats[S_ITERATIONS]
     return RUN_DONE
