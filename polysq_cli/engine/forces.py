@@ -21,7 +21,7 @@ from polysq_cli.engine.cached import CacheLoaded, refresh_kernel_cache
 from polysq_cli.engine.dispatch import pair_class
 from polysq_cli.engine.scene import Scene
 from polysq_cli.kernels.broadphase import build_pairs
-from polysq_cli.kernels.constants import H_SEP, N_HIST, SPHERE, ST_SEPARATED
+from polysq_cli.kernels.constants import H_SEP, N_HIST, SPHERE
 from polysq_cli.kernels.geom_mesh import (N_FACE_VALUES, N_SLOT_VALUES, N_SLOTS, _topology,
                                           candidate_lists)
 from polysq_cli.kernels.history import carry_history
@@ -237,17 +237,10 @@ class _Run:
                      _work(s, "reduce_spare_torque", (n, 3)),
                      _work(s, "reduce_part_stats", (2, N_PART_STATS)),
                      _work(s, "law_block", (2, B_COLUMNS * LAW_BLOCK)))
-        touch, status, iters = self.pscr[0], self.pscr[4], self.pscr[5]
-        # Rows of removed particles are never evaluated: they count as apart. Every other row
-        # counts as touching until it is evaluated: the fused sphere pass clears the springs of
-        # a row it finds apart only if the row touched before (kernels.pair_rows).
-        if self.all_active:
-            touch[:m] = True
-        else:
-            touch[:m] = False
-            iters[:m] = 0
-            status[:m] = ST_SEPARATED
-            touch[law_rows] = True
+        # Every row counts as touching until it is evaluated: the fused sphere pass clears the
+        # springs of a row it finds apart only if the row touched before (kernels.pair_rows).
+        # (Rows of removed particles are never evaluated, and nothing reads their flags.)
+        self.pscr[0][:m] = True
         self.mesh = _mesh_tuple(s) if self.has_mesh else _no_mesh()
         self._mesh_buffers()
 
