@@ -141,7 +141,7 @@ def discharging_hopper(steps: int, case_file: Path = peer.FULL_THROUGHPUT):
 def settled_bed(shape: str):
     """The 1500-particle bed at rest of ``bench_throughput`` (its default options)."""
     import bench_throughput as bt
-    return bt.bed_at_rest(shape, 1500, 0.04, 1e-3, 0.5, str(peer.ROOT / "runs" / "bench_beds"))
+    return bt.bed_at_rest(shape, 1500, bt.SETTLE_S, bt.REST_SPEED, bt.MAX_REST_S, bt.BED_CACHE)
 
 
 def parts(scene, reps: int, steps: int) -> list[tuple[str, float]]:

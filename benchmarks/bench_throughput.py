@@ -40,6 +40,11 @@ from polysq_cli.pipeline.insertion import random_quaternions
 from polysq_cli.shapes import Shape
 
 D_EQ = 0.005
+# Settling defaults (module docstring); bench_step_parts --bed loads the beds they make.
+SETTLE_S = 0.04
+REST_SPEED = 1e-3
+MAX_REST_S = 0.5
+BED_CACHE = str(Path(__file__).resolve().parent.parent / "runs" / "bench_beds")
 MATERIAL = MaterialSpec(density=2500.0, youngs_modulus=5e8, poisson_ratio=0.25,
                         sliding_friction=0.3, rolling_friction=0.0, tangential_damping=0.3,
                         restitution=0.5)
@@ -153,11 +158,12 @@ def main() -> None:
     ap.add_argument("--particles", type=int, default=1500)
     ap.add_argument("--shapes", default="sphere,sq_sphere,ellipsoid,cube,pebble")
     ap.add_argument("--threads", default="1,2")
-    ap.add_argument("--settle", type=float, default=0.04, help="s of settling before timing")
-    ap.add_argument("--rest-speed", type=float, default=1e-3,
+    ap.add_argument("--settle", type=float, default=SETTLE_S, help="s of settling before timing")
+    ap.add_argument("--rest-speed", type=float, default=REST_SPEED,
                     help="m/s: settle on at 1 g until the mean speed is below this (0: no)")
-    ap.add_argument("--max-rest", type=float, default=0.5, help="s: at most this much more")
-    ap.add_argument("--bed-cache", default="runs/bench_beds",
+    ap.add_argument("--max-rest", type=float, default=MAX_REST_S,
+                    help="s: at most this much more")
+    ap.add_argument("--bed-cache", default=BED_CACHE,
                     help="folder of the beds at rest ('': none)")
     ap.add_argument("--show-settling", action="store_true",
                     help="print contacts per particle and mean speed while a bed settles")
