@@ -7,6 +7,7 @@ import csv
 import fcntl
 import json
 import os
+import signal
 import subprocess
 import sys
 from pathlib import Path
@@ -43,8 +44,17 @@ def polysq(*args, cwd: Path, timeout: float = 120) -> subprocess.CompletedProces
                           timeout=timeout)
 
 
+def as_foreground() -> None:
+    """``preexec_fn`` of a child that a test interrupts with SIGINT: Ctrl-C reaches it as it
+    reaches a command typed at a terminal. A shell script's background job (CI's test runner,
+    for one) starts with SIGINT ignored, its children inherit that, and Python then installs no
+    handler: the interrupt would be lost and the child run to its end (seen in CI)."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def popen(*args, cwd: Path, **kw) -> subprocess.Popen:
-    return subprocess.Popen(polysq_cmd(*args), cwd=cwd, env=env(), **kw)
+    return subprocess.Popen(polysq_cmd(*args), cwd=cwd, env=env(), preexec_fn=as_foreground,
+                            **kw)
 
 
 def stderr_lines(proc) -> list[str]:

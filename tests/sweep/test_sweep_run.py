@@ -19,6 +19,7 @@ import pytest
 
 from polysq_cli.sweep.executors import prepare, run_dask, run_local
 from polysq_cli.sweep.expand import load_sweep
+from tests.reliability._common import as_foreground
 
 ROOT = Path(__file__).resolve().parents[2]
 DATA = ROOT / "tests" / "data"
@@ -35,7 +36,8 @@ def _copy_sweep(folder: Path, out: Path, text: str | None = None) -> Path:
 
 def _polysq(*args, **kw):
     return subprocess.Popen([sys.executable, "-m", "polysq_cli", *map(str, args)],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, **kw)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=as_foreground, **kw)
 
 
 def _sweep_json(folder: Path) -> dict:
