@@ -1,6 +1,7 @@
 """Q* against the time step with the bed held fixed: paired discharges of one packed bed.
 
     .venv/bin/python benchmarks/bench_qstar_paired.py --seeds 1-16 [--replicates K] [--out FILE]
+        [--also 0.1] [--skip-checks]
 
 ``bench_qstar_precision`` compares the mean Q* of independent beds, whose scatter (about 7 % per
 bed) hides a time-step error of 2 %. Here each insertion seed's case (the work-precision
@@ -13,6 +14,9 @@ discharged again, outside the pipeline, at
 - the reference step, 0.05 Rayleigh steps.
 The difference reference - defaults of one bed is then free of the bed-to-bed scatter, as far
 as the discharge of a given bed is not chaotic itself (the second line measures how far it is).
+``--also F[,F...]`` discharges the bed at F Rayleigh steps too (a candidate default), and the
+table adds the pairs Q*(F) - Q*(defaults) and Q*(reference) - Q*(F). ``--skip-checks`` leaves
+out the first two discharges (the bit-for-bit check and the chaos-only one) of new seeds.
 ``--replicates K`` adds K more pairs per bed, the default and the reference step each times
 (1 + 2k 1e-9), k = 1 .. K: chaos makes them independent discharges of the same bed, at a
 fraction of the cost of a new bed. The packing's own time-step error is not in these
@@ -23,8 +27,9 @@ Q*(beds packed at the reference) - Q*(beds packed at the defaults), both dischar
 reference step. Those are different beds (unpaired).
 
 One JSON line per seed goes to ``--out`` (appended; seeds already there are skipped, or
-extended with the replicates they lack), and the table of the differences is printed at the
-end: per bed the mean over its pairs of Q*(reference) - Q*(defaults), then the mean and
+extended with the replicates and ``--also`` steps they lack), and the table of the differences
+is printed at the end, over all the ``--out`` files given (two processes side by side write
+one each): per bed the mean over its pairs of Q*(reference) - Q*(defaults), then the mean and
 standard error over the beds, relative to the mean Q* at the defaults.
 """
 
@@ -83,7 +88,7 @@ def packed_bed(case) -> tuple[Path, str]:
     return folder / f"01_{case.stages[0].name}" / "final.h5", stage_hashes(case)[0]
 
 
-def one_seed(seed: int) -> dict:
+def one_seed(seed: int, checks: bool = True) -> dict:
     case = seed_case(seed)
     t0 = time.perf_counter()
     results = run_case(case)
@@ -92,9 +97,22 @@ def one_seed(seed: int) -> dict:
     packed, h_pack = packed_bed(case)
     t_r = case_rayleigh_time_step(case)
     dt = t_r * case.time_step.rayleigh_fraction
-    for name, step in (("q_again", dt), ("q_chaos", dt * (1.0 + CHAOS)),
-                       ("q_reference", t_r * REFERENCE)):
+    steps = (("q_again", dt), ("q_chaos", dt * (1.0 + CHAOS))) if checks else ()
+    for name, step in steps + (("q_reference", t_r * REFERENCE),):
         row[name], row[name + "_wall_s"] = discharge_again(case, packed, h_pack, step)
+    return row
+
+
+def also(row: dict, fractions: list[float]) -> dict:
+    """``row`` with its bed discharged at each of ``fractions`` Rayleigh steps it lacks, in
+    row["also"] (keyed by the fraction as text)."""
+    case = seed_case(row["seed"])
+    packed, h_pack = packed_bed(case)
+    t_r = case_rayleigh_time_step(case)
+    done = row.setdefault("also", {})
+    for f in fractions:
+        if f"{f:g}" not in done:
+            done[f"{f:g}"] = discharge_again(case, packed, h_pack, t_r * f)[0]
     return row
 
 
@@ -160,12 +178,16 @@ def table(rows: list[dict]) -> None:
     q0 = np.array([r["q_pipeline"] for r in rows])
     print(f"{len(rows)} beds; Q* at the defaults {q0.mean():.5f} kg/s, scatter per bed "
           f"{q0.std(ddof=1) / q0.mean():.1%}")
-    same = sum(r["q_again"] == r["q_pipeline"] for r in rows)
-    print(f"discharged again at the default step: {same} of {len(rows)} give the pipeline's Q* "
-          "bit for bit")
+    checked = [r for r in rows if "q_again" in r]
+    same = sum(r["q_again"] == r["q_pipeline"] for r in checked)
+    if checked:
+        print(f"discharged again at the default step: {same} of {len(checked)} give the "
+              "pipeline's Q* bit for bit")
     for name, label in (("q_chaos", f"default step x (1 + {CHAOS:g})"),
                         ("q_reference", f"reference, {REFERENCE:g} t_R")):
-        d = [r[name] / r["q_pipeline"] - 1.0 for r in rows]
+        d = [r[name] / r["q_pipeline"] - 1.0 for r in rows if name in r]
+        if not d:
+            continue
         m, se = mean_se(d)
         sd = float(np.std(d, ddof=1)) if len(d) > 1 else math.nan
         print(f"{label:32s} Q* / Q*(defaults) - 1 = {m:+.2%} +- {se:.2%} (one bed: {sd:.2%})")
@@ -182,24 +204,41 @@ def table(rows: list[dict]) -> None:
     print(f"{'all pairs, ' + str(n_pairs) + ' in ' + str(len(rows)) + ' beds':32s} "
           f"Q*(reference) - Q*(defaults) = {m:+.2%} +- {se:.2%} of Q*(defaults) (beds' means: "
           f"{float(np.std(d, ddof=1)):.2%})")
+    for f in sorted({f for r in rows for f in r.get("also", {})}, key=float):
+        with_f = [r for r in rows if f in r.get("also", {})]
+        qf = np.array([r["also"][f] for r in with_f])
+        q_def = np.array([r["q_pipeline"] for r in with_f])
+        q_ref = np.array([r["q_reference"] for r in with_f])
+        for label, d in ((f"{f} t_R against the defaults", qf - q_def),
+                         (f"reference against {f} t_R", q_ref - qf),
+                         ("reference against the defaults", q_ref - q_def)):
+            m, se = mean_se(d / q_def.mean())
+            print(f"{len(with_f)} beds, {label:32s} Q* difference {m:+.2%} +- {se:.2%} of "
+                  f"Q*(defaults) (one bed: {float(np.std(d / q_def.mean(), ddof=1)):.2%})")
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", default="1-8", help="e.g. 1-16 or 1,3,5")
-    ap.add_argument("--out", default=str(OUT_DIR / "paired.jsonl"))
+    ap.add_argument("--out", nargs="+", default=[str(OUT_DIR / "paired.jsonl")],
+                    help="runs append to the first; the table reads them all")
+    ap.add_argument("--also", default="", help="more steps, in Rayleigh steps: e.g. 0.1")
+    ap.add_argument("--skip-checks", action="store_true",
+                    help="new seeds: no bit-for-bit or chaos-only discharge")
     ap.add_argument("--replicates", type=int, default=0, help="more pairs per bed")
     ap.add_argument("--pack-reference", action="store_true",
                     help="beds packed and discharged at the reference step (own --out)")
     ap.add_argument("--compare", help="with the default beds' --out: a --pack-reference file")
     ap.add_argument("--table-only", action="store_true")
     args = ap.parse_args()
-    out = Path(args.out)
+    outs = [Path(o) for o in args.out]
+    out = outs[0]
     out.parent.mkdir(parents=True, exist_ok=True)
+    fractions = [float(f) for f in args.also.split(",") if f]
 
-    def read() -> dict[int, dict]:
-        return {(r := json.loads(line))["seed"]: r for line in out.read_text().splitlines()} \
-            if out.is_file() else {}
+    def read(files=(out,)) -> dict[int, dict]:
+        return {(r := json.loads(line))["seed"]: r for o in files if o.is_file()
+                for line in o.read_text().splitlines()}
 
     if not args.table_only:
         for seed in seed_list(args.seeds):
@@ -211,18 +250,18 @@ def main() -> None:
             else:
                 fresh = row is None
                 if fresh:
-                    row = one_seed(seed)
-                if len(row.get("pairs", [])) < args.replicates:
-                    row = replicates(row, args.replicates)
-                elif not fresh:
+                    row = one_seed(seed, checks=not args.skip_checks)
+                lacking = [f for f in fractions if f"{f:g}" not in row.get("also", {})]
+                if not (fresh or lacking or len(row.get("pairs", [])) < args.replicates):
                     continue
+                row = also(replicates(row, args.replicates), lacking)
             # The last line of a seed wins (read), so an extended row is appended as is.
             with out.open("a") as f:
                 f.write(json.dumps(row) + "\n")
             print(json.dumps(row), flush=True)
     if args.pack_reference:
         return
-    rows = sorted(read().values(), key=lambda r: r["seed"])
+    rows = sorted(read(outs).values(), key=lambda r: r["seed"])
     if rows:
         table(rows)
     if args.compare:
