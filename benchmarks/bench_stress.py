@@ -9,6 +9,10 @@ the stages (``pipeline.guard.StateGuard`` with the default ``config.schema.Guard
 
 * ``stable``: ran to the end, every check below passed;
 * ``guarded stop``: the guard raised ``GuardStop`` (its kind is given);
+* ``warned``: an elastic landing of a flat-faced body whose only fault is an energy error above
+  the tolerance, at a step above the one ``polysq validate`` advises for such bodies; validate
+  warns of this case before a run (``flat_landing_error``), and the matrix reruns it at the
+  advised step, where it must be stable;
 * ``FAILURE``: a crash (any other exception), a hang (a scenario past its wall-clock budget), a
   NaN / Inf that the guard did not stop, tunnelling (a mass centre on the wrong side of a wall,
   or a wall point inside a body with no contact reported), an energy gain beyond the tolerances
@@ -51,7 +55,9 @@ dissipative: restitution 0.5, friction 0.3, tangential damping 0.3):
   no gravity, one random orientation, elastic and
   dissipative: no tunnelling (the mass centre never enters the block, no wall point inside the
   body without a reported contact, the body leaves the wall), rebound energy not above the
-  impact energy;
+  impact energy. An elastic impact of a flat-faced body that fails on its energy alone (the
+  one-point contact's flat-landing error, which ``polysq validate`` warns of) is run again at
+  the step validate advises, ``config.checks.FLAT_FRACTION`` x the Rayleigh step;
 * ``pile``: an 18-body cube-like pile (friction 0.5, rolling friction 0.05) settled at rest in a
   box, then ``--pile-steps`` steps: no drift of the centre of mass (< 1e-3 d_eq), no creep
   (largest speed below 1e-4 m/s), kinetic energy not growing; and the same pile without rolling
@@ -76,10 +82,11 @@ from dataclasses import dataclass, field
 import numba
 import numpy as np
 
+from polysq_cli.config.checks import FLAT_FRACTION, FLAT_RESTITUTION, flat_faces
 from polysq_cli.config.schema import Guard
 from polysq_cli.engine.scene import MaterialSpec, Planes, Scene
 from polysq_cli.engine.step import advance, prime
-from polysq_cli.kernels.constants import SQ, ST_SEPARATED
+from polysq_cli.kernels.constants import SPHERE, SQ, ST_SEPARATED
 from polysq_cli.kernels.geom_mesh import mesh_contacts
 from polysq_cli.kernels.law_params import P_ESTAR
 from polysq_cli.pipeline.guard import GuardStop, StateGuard
@@ -209,22 +216,47 @@ def _hertz(e_star, r_star, delta) -> float:
     return float((8.0 / 15.0 * e_star * np.sqrt(r_star) * d ** 2.5).sum())
 
 
+def _sphere_rows(scene: Scene, m: int) -> np.ndarray:
+    """Which of the first m pair rows join two spheres. A scene of spheres only computes their
+    geometry inside the law's pass (kernels.pair_rows, ``fused``), which writes only touch: its
+    overlap and status arrays are not theirs to read."""
+    c = scene.contacts
+    sphere = scene.shapes.shape_class[scene.particles.shape_id] == SPHERE
+    return sphere[c.pair_i[:m]] & sphere[c.pair_j[:m]]
+
+
+def pair_overlaps(scene: Scene) -> tuple[np.ndarray, np.ndarray]:
+    """(rows, overlaps) of the pair rows touching at the last force evaluation: the step's
+    own overlaps, and for sphere pairs the closed form r_i + r_j - |O_j - O_i| at the same
+    poses."""
+    c = scene.contacts
+    m = c.pair_i.size
+    rows = np.flatnonzero(scene.scratch["touch"][:m])
+    overlap = scene.scratch["overlap"][:m][rows].copy()
+    sph = _sphere_rows(scene, m)[rows]
+    if sph.any():
+        i, j = c.pair_i[rows[sph]], c.pair_j[rows[sph]]
+        radius = scene.shapes.semi_axes[scene.particles.shape_id, 0]
+        gap = np.linalg.norm(scene.origin[j] - scene.origin[i], axis=1)
+        overlap[sph] = radius[i] + radius[j] - gap
+    return rows, overlap
+
+
 def elastic_energy(scene: Scene) -> float:
     """Hertz energy 8/15 E* sqrt(R*) delta^(5/2) of every normal spring of the last force
     evaluation, J (R* = r_i r_j / (r_i + r_j) of the r_eq, the particle's r_eq at a wall).
-    Particle pairs and planes read the step's own work arrays; mesh walls are re-evaluated at
-    the same poses."""
+    Particle pairs (``pair_overlaps``) and planes read the step's own work arrays; mesh walls
+    are re-evaluated at the same poses."""
     p = scene.particles
     c = scene.contacts
     mat = p.material_id
     total = 0.0
     m = c.pair_i.size
     if m and "touch" in scene.scratch:
-        rows = np.flatnonzero(scene.scratch["touch"][:m])
+        rows, overlap = pair_overlaps(scene)
         i, j = c.pair_i[rows], c.pair_j[rows]
         r = p.r_eq[i] * p.r_eq[j] / (p.r_eq[i] + p.r_eq[j])
-        total += _hertz(scene.pair_params[mat[i], mat[j], P_ESTAR], r,
-                        scene.scratch["overlap"][:m][rows])
+        total += _hertz(scene.pair_params[mat[i], mat[j], P_ESTAR], r, overlap)
     k = c.wall_p.size
     if k:
         w, q = c.wall_w, c.wall_p
@@ -292,7 +324,13 @@ class Monitor:
             self.inject(scene)
         self.failures += stats.newton_failures
         m = scene.contacts.pair_i.size
-        evaluated = int((scene.scratch["status"][:m] != ST_SEPARATED).sum()) if m else 0
+        # Rows whose bounding spheres overlap; a sphere's is itself, and its status is not
+        # written (_sphere_rows).
+        evaluated = 0
+        if m:
+            sph = _sphere_rows(scene, m)
+            evaluated = int((scene.scratch["status"][:m][~sph] != ST_SEPARATED).sum()
+                            + scene.scratch["touch"][:m][sph].sum())
         self.evaluations += evaluated + stats.wall_contacts
         self.contacts += stats.contacts + stats.wall_contacts
         if math.isfinite(stats.max_overlap_ratio):
@@ -823,6 +861,23 @@ def injected_nan(array: str = "vel", particle: int = 13, at_step: int = 100) -> 
 MIX = ["sphere", "ellipsoid", "cube", "pebble", "hemisphere"]
 
 
+def flat_landing_error(row: Row, shape_name: str, elastic: bool) -> bool:
+    """Whether ``row`` failed on its energy alone, as an elastic landing of a flat-faced body at
+    a step above the one ``polysq validate`` advises for it (config.checks: flat faces and
+    restitution >= 0.8). Such a row becomes ``warned``: the one-point contact's flat-landing
+    error, which the pre-run check tells the user of (with the step that removes it), not a
+    silent wrong answer. The matrix then runs the same impact at that step (FLAT_FRACTION),
+    where it must pass."""
+    if not (elastic and row.outcome == "FAILURE" and row.reason.startswith("energy error")
+            and "; " not in row.reason and row.dt_ratio > FLAT_FRACTION
+            and flat_faces(shape(shape_name)[0]) is not None):
+        return False
+    row.outcome = "warned"
+    row.reason += (f" > {ELASTIC_TOL:g}: polysq validate warns of flat faces at e >= "
+                   f"{FLAT_RESTITUTION:g} and advises {FLAT_FRACTION:g} t_R (next row)")
+    return True
+
+
 def matrix(quick: bool, groups: set[str], pile_steps: int):
     """Yield the rows of the matrix (reduced with ``quick``)."""
     bed_s = 0.02 if quick else 0.05
@@ -853,7 +908,11 @@ def matrix(quick: bool, groups: set[str], pile_steps: int):
             for feat in features:
                 for v in speeds:
                     for elastic in ((True,) if quick else (True, False)):
-                        yield impact(nm, feat, v, elastic)
+                        row = impact(nm, feat, v, elastic)
+                        again = flat_landing_error(row, nm, elastic)
+                        yield row
+                        if again:
+                            yield impact(nm, feat, v, elastic, dt_ratio=FLAT_FRACTION)
     if "pile" in groups:
         yield pile("cube", 2000 if quick else pile_steps)
         yield pile("cube", 2000 if quick else pile_steps, rolling_model="elastic_plastic")
@@ -889,7 +948,7 @@ def format_row(r: Row) -> str:
         note = f"v+.n/v- {r.extra['rebound']:.3f}" + (f"; {note}" if note else "")
     if r.failures:
         note = f"{r.failures}/{r.evaluations} failed" + (f"; {note}" if note else "")
-    return (f"{r.group:6s} {r.scenario:34s} {r.dt_ratio:5.2f} {r.steps:8d} {r.outcome:13s} "
+    return (f"{r.group:6s} {r.scenario:34s} {r.dt_ratio:5.3g} {r.steps:8d} {r.outcome:13s} "
             f"{fail:>11s} {en:>16s} {r.max_overlap:6.3f} {r.wall_s:6.1f}  {note}")
 
 
@@ -913,9 +972,10 @@ def main() -> None:
         rows.append(row)
         print(format_row(row), flush=True)
     counts = {k: sum(r.outcome == k for r in rows) for k in ("stable", "guarded stop",
-                                                             "FAILURE")}
+                                                             "warned", "FAILURE")}
     print(f"\n{len(rows)} scenarios: {counts['stable']} stable, {counts['guarded stop']} "
-          f"guarded stops, {counts['FAILURE']} failures; {time.perf_counter() - t0:.0f} s")
+          f"guarded stops, {counts['warned']} warned, {counts['FAILURE']} failures; "
+          f"{time.perf_counter() - t0:.0f} s")
 
 
 if __name__ == "__main__":

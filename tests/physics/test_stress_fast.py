@@ -65,6 +65,14 @@ def test_cube_hitting_a_wall_does_not_tunnel_even_when_the_energy_check_fails():
     coarse = bs.impact("cube", "face", 10.0, elastic=True)
     assert coarse.extra["leaving"] > 0.0
     assert_no_failure_kind(coarse, "tunnelling", "NaN", "crash", "hang", "did not leave")
+    # The matrix marks it as the flat landing `polysq validate` warns of, not a silent failure;
+    # a sphere's energy failure, or the same cube failing anything else, stays a failure.
+    assert coarse.outcome == "FAILURE" and bs.flat_landing_error(coarse, "cube", True)
+    assert coarse.outcome == "warned" and "validate warns" in coarse.reason
+    for name, reason in (("sphere", "energy error 0.02"), ("cube", "energy error 0.02; "
+                                                                   "tunnelling: ...")):
+        row = bs.Row("impact", name, 0.15, outcome="FAILURE", reason=reason)
+        assert not bs.flat_landing_error(row, name, True) and row.outcome == "FAILURE"
     fine = bs.impact("cube", "face", 10.0, elastic=True, dt_ratio=0.05)
     assert fine.outcome == "stable" and abs(fine.energy) < 1e-3
 
@@ -203,3 +211,35 @@ def test_energy_measure_counts_the_hertz_spring_of_a_wall_contact():
     z = sc.particles.pos[0, 2]  # the pose after the step, where the contact was evaluated
     expected = 8.0 / 15.0 * e_star * np.sqrt(r) * (r - z) ** 2.5
     assert bs.elastic_energy(sc) == pytest.approx(expected, rel=1e-9)
+
+
+def test_energy_measure_counts_the_hertz_spring_of_a_sphere_pair():
+    """Two spheres pressed together in a scene of spheres only, whose pair geometry is done
+    inside the law's pass (kernels.pair_rows, fused) and leaves no overlap behind: the elastic
+    energy is 8/15 E* sqrt(r / 2) delta^2.5, and the failure-rate denominator counts the pair."""
+    b = bs.bed(["sphere"], 2, 0.15, bs.ELASTIC)
+    sc = b.scene
+    r = 0.5 * bs.D_EQ
+    delta = 2e-6
+    z = 4.0 * r
+    sc.place(0, (-r + 0.5 * delta, 0.0, z), (1.0, 0.0, 0.0, 0.0))
+    sc.place(1, (r - 0.5 * delta, 0.0, z), (1.0, 0.0, 0.0, 0.0))
+    row = bs.Row("t", "t", 0.15)
+    mon = bs.run_steps(sc, 1, row, None)
+    assert mon.evaluations == 1 and mon.contacts == 1
+    x = sc.particles.pos
+    gap = 2.0 * r - np.linalg.norm(x[1] - x[0])
+    assert 0.5 * delta < gap <= delta
+    e_star = sc.pair_params[0, 0, bs.P_ESTAR]
+    expected = 8.0 / 15.0 * e_star * np.sqrt(0.5 * r) * gap ** 2.5
+    assert bs.elastic_energy(sc) == pytest.approx(expected, rel=1e-9)
+
+
+def test_elastic_sphere_bed_conserves_energy():
+    """The sphere's contact force is the exact gradient of the Hertz energy, so the bouncing
+    bed's energy error is the integrator's alone (measured 1e-5 of M g d_eq at 0.15 t_R). The
+    measure itself once read stale overlaps in a scene of spheres only and reported 1e-2."""
+    row = bs.run_bed("dt", "sphere x27", ["sphere"], 27, 0.15, True, 0.01)
+    assert row.outcome == "stable", row.reason
+    assert row.energy < 1e-4, row.energy
+    assert row.evaluations > 100
