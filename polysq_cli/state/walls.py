@@ -492,7 +492,10 @@ def _max_margin_one(e: np.ndarray) -> tuple[float, np.ndarray]:
     theorem), attained at d = -x/|x| with x the nearest point (Wolfe's algorithm)."""
     x = _min_norm_point(e)
     norm = float(np.linalg.norm(x))
-    if norm <= 1e-14:
+    # The e_i are unit vectors: a nearest point this close to the origin is the origin up to
+    # the rounding of the solves (1e-14 was seen with numpy 2.4's lstsq), and its direction is
+    # noise.
+    if norm <= 1e-12:
         return 0.0, np.zeros(3)
     return norm, -x / norm
 
