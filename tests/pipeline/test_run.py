@@ -105,14 +105,17 @@ def test_kill_and_resume_gives_the_uninterrupted_outputs(finished, tmp_path):
     env = dict(os.environ, PYTHONPATH=str(ROOT))
     proc = subprocess.Popen([sys.executable, "-m", "polysq_cli", "run", str(path), "--quiet"],
                             cwd=tmp_path, env=env)
-    deadline = time.time() + 120
+    # Generous: on a loaded machine (the suite beside a benchmark) the child once took over
+    # 120 s to its first checkpoint.
+    deadline = time.time() + 600
 
     def checkpoint():
         return list((tmp_path / "runs").glob("*/01_packing/checkpoint.h5")) \
             if (tmp_path / "runs").exists() else []
 
-    while time.time() < deadline and not checkpoint():
+    while time.time() < deadline and not checkpoint() and proc.poll() is None:
         time.sleep(0.05)
+    assert checkpoint(), f"no packing checkpoint (run exited with {proc.poll()})"
     run_dir = checkpoint()[0].parents[1]
     time.sleep(0.5)
     proc.send_signal(signal.SIGKILL)
