@@ -79,5 +79,6 @@ def main() -> None:
         print(f"{name:8s} {scene.particles.n:6d} {off * 1e6:12.1f} {on * 1e6:11.1f} "
               f"{(on - off) / off:11.1%} {paired:8.1%} {itself:12.2%}", flush=True)
 
+
 if __name__ == "__main__":
     main()

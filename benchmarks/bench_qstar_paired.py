@@ -103,31 +103,34 @@ def one_seed(seed: int, checks: bool = True) -> dict:
     return row
 
 
+def bed_discharges(seed: int):
+    """(the seed's case, q(fraction)): Q* of its packed bed discharged at ``fraction`` Rayleigh
+    steps."""
+    case = seed_case(seed)
+    packed, h_pack = packed_bed(case)
+    t_r = case_rayleigh_time_step(case)
+    return case, lambda fraction: discharge_again(case, packed, h_pack, t_r * fraction)[0]
+
+
 def also(row: dict, fractions: list[float]) -> dict:
     """``row`` with its bed discharged at each of ``fractions`` Rayleigh steps it lacks, in
     row["also"] (keyed by the fraction as text)."""
-    case = seed_case(row["seed"])
-    packed, h_pack = packed_bed(case)
-    t_r = case_rayleigh_time_step(case)
+    _, q = bed_discharges(row["seed"])
     done = row.setdefault("also", {})
     for f in fractions:
         if f"{f:g}" not in done:
-            done[f"{f:g}"] = discharge_again(case, packed, h_pack, t_r * f)[0]
+            done[f"{f:g}"] = q(f)
     return row
 
 
 def replicates(row: dict, k_max: int) -> dict:
     """``row`` with pairs (defaults, reference) k = 1 .. k_max, each step times
     (1 + 2k CHAOS), in row["pairs"]."""
-    case = seed_case(row["seed"])
-    packed, h_pack = packed_bed(case)
-    t_r = case_rayleigh_time_step(case)
+    case, q = bed_discharges(row["seed"])
     pairs = row.setdefault("pairs", [])
     for k in range(len(pairs) + 1, k_max + 1):
         f = 1.0 + 2 * k * CHAOS
-        pairs.append([discharge_again(case, packed, h_pack,
-                                      t_r * case.time_step.rayleigh_fraction * f)[0],
-                      discharge_again(case, packed, h_pack, t_r * REFERENCE * f)[0]])
+        pairs.append([q(case.time_step.rayleigh_fraction * f), q(REFERENCE * f)])
     return row
 
 
