@@ -105,8 +105,8 @@ def _pair_law(reps, part, shp, pose, pairs, pscr, params, dt):
     fused = pairs[4][1] == pairs[4][4]
     for _ in range(reps):
         pair_rows(fused, pairs[5], pairs[0], pairs[1], pose[0], shape_id, shp[1], touch, overlap,
-                  normal, point, status, iters, pos, vel, omega, quat, mass, inertia, r_eq,
-                  material_id, params, pairs[2], dt, ft, tt, sf, st, ps, lb)
+                  normal, point, iters, pos, vel, omega, quat, mass, inertia, r_eq, material_id,
+                  params, pairs[2], dt, ft, tt, sf, st, ps, lb)
 
 
 @numba.njit

@@ -771,10 +771,14 @@ def pile(shape_name: str, steps: int, settle_s: float = 0.15, n: int = 18, seed:
     Settling: ``settle_s`` s, then on in 2000-step chunks until the largest speed is below
     CREEP_SPEED (at most ``max_settle_s`` s more). The rest phase is then measured: centre-of-mass
     displacement (/ d_eq), largest speed (every step), kinetic energy at the start, its largest
-    value over the last tenth of the run and at the end, and the largest displacement of any one
-    particle (/ d_eq, reported). Wrong answers: an energy rise above RISE_TOL and, when
-    ``expect_rest``, a centre-of-mass displacement above DRIFT_TOL d_eq, a kinetic energy in the
-    last tenth above 1.5 max(start, 1e-12 M g d_eq) (it grew) or a speed above CREEP_SPEED.
+    value over the first and over the last tenth of the run (sampled after every chunk) and at
+    the end, and the largest displacement of any one particle (/ d_eq, reported). Wrong answers:
+    an energy rise above RISE_TOL and, when ``expect_rest``, a centre-of-mass displacement above
+    DRIFT_TOL d_eq, a largest kinetic energy in the last tenth above 1.5 max(largest in the first
+    tenth, 1e-12 M g d_eq) (it grew) or a speed above CREEP_SPEED. (The two largest values are
+    taken over as many samples each: a pile at rest keeps a kinetic energy of round-off size
+    that fluctuates by a factor of ten from sample to sample, so one sample at the start is no
+    yardstick for the largest of several.)
     """
     material = dataclasses.replace(PILE_MATERIAL, rolling_friction=rolling_friction)
     b = bed([shape_name], n, dt_ratio, material, seed=seed, side=3,
@@ -803,7 +807,7 @@ def pile(shape_name: str, steps: int, settle_s: float = 0.15, n: int = 18, seed:
     scale = energy_scale(scene)
     tail = max(1, steps // 10)
     start = scene.step
-    track = dict(ke_tail=0.0, drift=0.0, creep=0.0)
+    track = dict(ke_head=ke0, ke_tail=0.0, drift=0.0, creep=0.0)
     pos0 = p.pos.copy()
 
     def measure(sc, mon):
@@ -811,6 +815,8 @@ def pile(shape_name: str, steps: int, settle_s: float = 0.15, n: int = 18, seed:
         track["drift"] = max(track["drift"], float(np.linalg.norm(com - com0)) / D_EQ)
         track["creep"] = max(track["creep"], float(np.linalg.norm(sc.particles.pos - pos0,
                                                                    axis=1).max()) / D_EQ)
+        if sc.step - start <= tail:
+            track["ke_head"] = max(track["ke_head"], kinetic_energy(sc))
         if sc.step - start >= steps - tail:
             track["ke_tail"] = max(track["ke_tail"], kinetic_energy(sc))
 
@@ -820,14 +826,15 @@ def pile(shape_name: str, steps: int, settle_s: float = 0.15, n: int = 18, seed:
     energy_verdict(row, mon, scale, elastic=False)
     ke1 = kinetic_energy(scene) if row.outcome != "FAILURE" else math.nan
     row.extra.update(drift=track["drift"], creep=track["creep"], vmax=mon.vmax,
-                     ke_start=ke0 / scale,
+                     ke_start=ke0 / scale, ke_head=track["ke_head"] / scale,
                      ke_tail=track["ke_tail"] / scale, ke_end=ke1 / scale)
     if row.outcome == "stable":
         if expect_rest and track["drift"] > DRIFT_TOL:
             row.fail(f"centre of mass drifted {track['drift']:.2g} d_eq")
-        if expect_rest and track["ke_tail"] > 1.5 * max(ke0, 1e-12 * scale):
-            row.fail(f"kinetic energy grew from {ke0 / scale:.2g} to "
-                     f"{track['ke_tail'] / scale:.2g} M g d_eq")
+        if expect_rest and track["ke_tail"] > 1.5 * max(track["ke_head"], 1e-12 * scale):
+            row.fail(f"kinetic energy grew from {track['ke_head'] / scale:.2g} to "
+                     f"{track['ke_tail'] / scale:.2g} M g d_eq (largest in the first and "
+                     "last tenth)")
         if expect_rest and mon.vmax > CREEP_SPEED:
             row.fail(f"creep: speed {mon.vmax:.2g} m/s")
     if not expect_rest:
@@ -939,7 +946,8 @@ def format_row(r: Row) -> str:
     if r.group == "pile" and "drift" in r.extra:
         x = r.extra
         note = (f"COM {x['drift']:.1e} d, one body {x['creep']:.1e} d, vmax {x['vmax']:.1e} "
-                f"m/s, KE start/tail {x['ke_start']:.1e}/{x['ke_tail']:.1e}"
+                f"m/s, KE start/head/tail {x['ke_start']:.1e}/{x['ke_head']:.1e}/"
+                f"{x['ke_tail']:.1e}"
                 + (f"; {note}" if note else ""))
     if "guard_rise" in r.extra:
         note = (f"guard rise {r.extra['guard_rise']:.1e} (one check {r.extra['guard_step']:.1e})"

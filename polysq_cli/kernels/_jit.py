@@ -29,7 +29,15 @@ not inlined by LLVM either: the per-particle rotation helpers of ``integrate`` a
 (the angular velocity of 6000 spheres went 44 -> 10 us). Marking the Newton solver's scalar
 helpers (``shapefn``, ``geom_sq``) changed nothing measurable and only lengthened compiling, so
 they are left as they are.
-"""
+
+
+Unsigned indices. numba tests every signed array index for a negative value, to wrap it as
+Python does. LLVM removes the test for a loop counter, but not for an index loaded from memory
+(a contact row's particles, a particle's shape or material). The hot gathers therefore index
+with ``np.uint64(...)`` of such values (they are never negative): the sphere pair pass of the
+6000-sphere hopper ran 1.2-1.25 x faster so (twelfth session, a scratch copy of the pass). Beware numba's arithmetic:
+uint64 with int64 gives int64 (and a test again), and a variable set to both types in different
+branches is unified, so keep -1 sentinels and such out of the unsigned variables."""
 
 import numba
 

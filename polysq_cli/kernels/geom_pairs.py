@@ -33,6 +33,7 @@ its own outputs and history, so the results do not depend on the thread count.
 import math
 
 import numba
+import numpy as np
 
 from polysq_cli.kernels._jit import jit
 from polysq_cli.kernels.finite import finite
@@ -46,8 +47,8 @@ from polysq_cli.kernels.quat import rot_apply, rot_apply_t
 @jit(inline="always")
 def _frame(k, i, j, origin, rot, shape_id, semi_axes, blockiness, r_bound):
     """Normalised pair frame: O_i at 0, lengths / L. Returns (sep, L, Oj, Ri, Rj, si, sj, n...)."""
-    si_ = shape_id[i]
-    sj_ = shape_id[j]
+    si_ = np.uint64(shape_id[i])
+    sj_ = np.uint64(shape_id[j])
     L = r_bound[si_] + r_bound[sj_]
     dx = origin[j, 0] - origin[i, 0]
     dy = origin[j, 1] - origin[i, 1]
@@ -188,9 +189,9 @@ def _newton_rows(a, b, polysq, rows, pair_i, pair_j, origin, rot, shape_id, semi
     arguments per array.)"""
     failures = 0
     for m in range(a, b):
-        k = rows[m]
-        i = pair_i[k]
-        j = pair_j[k]
+        k = np.uint64(rows[m])  # unsigned: no wraparound tests (kernels._jit)
+        i = np.uint64(pair_i[k])
+        j = np.uint64(pair_j[k])
         sep, L, Oj, Ri, Rj, si, sj, n1i, n2i, n1j, n2j = _frame(
             k, i, j, origin, rot, shape_id, semi_axes, blockiness, r_bound)
         if sep:

@@ -127,14 +127,22 @@ def isotropic_rotate(dt, qw, qx, qy, qz, lx, ly, lz, i_iso):
     omega = L / I is constant, so the body turns by |omega| dt about the world axis L:
     q <- (cos theta/2, sin theta/2 L/|L|) * q. Same arguments as ``no_squish_rotate`` except
     that L (lx, ly, lz) is in the WORLD frame and ``i_iso`` is the common moment (kg m^2);
-    returns the renormalised quaternion only. One sine and cosine instead of NO_SQUISH's five
-    sub-rotations, and exact (no splitting error).
+    returns the renormalised quaternion only. Exact (no splitting error), with one sine and
+    cosine instead of NO_SQUISH's five sub-rotations, and for a stable step none at all: below
+    theta/2 = 0.1 rad, cos(a |L|) and sin(a |L|) / |L| (a = dt / (2 I)) are the Taylor series of
+    ``cos_sin`` in a^2 |L|^2, which needs no |L| and so no square root (L = 0 gives q).
     """
-    norm = math.sqrt(lx * lx + ly * ly + lz * lz)
-    if norm == 0.0:
-        return qw, qx, qy, qz
-    c, s = cos_sin(0.5 * norm * dt / i_iso)
-    s /= norm
+    a = 0.5 * dt / i_iso
+    l2 = lx * lx + ly * ly + lz * lz
+    x2 = a * a * l2
+    if x2 < 0.01:
+        c = 1.0 - x2 * (0.5 - x2 * (1.0 / 24.0 - x2 * (1.0 / 720.0 - x2 * (1.0 / 40320.0))))
+        s = a * (1.0 - x2 * (1.0 / 6.0 - x2 * (1.0 / 120.0 - x2 * (1.0 / 5040.0 - x2 * (
+            1.0 / 362880.0)))))
+    else:
+        norm = math.sqrt(l2)
+        c = math.cos(a * norm)
+        s = math.sin(a * norm) / norm
     qw, qx, qy, qz = quat_mul(c, s * lx, s * ly, s * lz, qw, qx, qy, qz)
     return quat_normalize(qw, qx, qy, qz)
 

@@ -33,6 +33,7 @@ a rolling moment stays at rest instead of the torque flipping sign every step.
 import math
 
 import numba
+import numpy as np
 
 from polysq_cli.kernels._jit import jit
 from polysq_cli.kernels.finite import finite
@@ -236,6 +237,8 @@ B_SLIDING = 23  # out: 1.0 when the Coulomb limit is active
 # Read by ``block_result`` only:
 B_ROW = 24  # the contact row k (exact as a double)
 B_PX = 25  # contact point, 3 columns
+B_LEVER_I = B_PX  # sphere pairs (block_gather_sphere): the point's distances from the centres
+B_LEVER_J = B_PX + 1
 B_MU_R = 28
 B_ROLL_SPRING = 29  # 1.0: the pair's rolling spring (P_ROLL_SPRING)
 B_COLUMNS = 30
@@ -385,6 +388,29 @@ def block_gather(blk, t, k, i, j, delta, nx, ny, nz, px, py, pz, pos, vel, omega
 
 
 @jit(inline="always")
+def block_gather_sphere(blk, t, k, i, j, delta, nx, ny, nz, li, lj, vel, omega, mass, r_eq,
+                        material_id, pair_params, hist):
+    """``block_gather`` for a pair of spheres, whose contact point lies on the centre line at
+    li from i's centre and lj from j's (origin = mass centre): the relative velocity there is
+    v_j - v_i - (li omega_i + lj omega_j) x n, and the contact point's effective mass along n is
+    m* (r x n = 0), so ``P_CONTACT_MASS`` changes nothing. The slot keeps li and lj where
+    ``block_gather`` keeps the point (``B_LEVER_I``, ``B_LEVER_J``) for ``block_result_sphere``."""
+    ax = li * omega[i, 0] + lj * omega[j, 0]
+    ay = li * omega[i, 1] + lj * omega[j, 1]
+    az = li * omega[i, 2] + lj * omega[j, 2]
+    cx, cy, cz = _cross(ax, ay, az, nx, ny, nz)
+    ri = r_eq[i]
+    rj = r_eq[j]
+    mi = mass[i]
+    mj = mass[j]
+    m_red = mi * mj / (mi + mj)
+    _block_slot(blk, t, k, delta, nx, ny, nz, vel[j, 0] - vel[i, 0] - cx,
+                vel[j, 1] - vel[i, 1] - cy, vel[j, 2] - vel[i, 2] - cz, m_red, m_red,
+                ri * rj / (ri + rj), _params(pair_params, material_id[i], material_id[j]), li,
+                lj, 0.0, hist)
+
+
+@jit(inline="always")
 def block_gather_wall(blk, t, k, p, w, delta, nx, ny, nz, px, py, pz, pos, vel, omega, quat,
                       mass, inertia, r_eq, material_id, wall_vel, wall_material, pair_params,
                       hist):
@@ -403,7 +429,8 @@ def block_gather_wall(blk, t, k, p, w, delta, nx, ny, nz, px, py, pz, pos, vel, 
 def _block_rolling(blk, t, k, hist, f, w_rel, ri, rj, dt):
     """Rolling torques (on i, on j) of slot t, as ``hertz_mindlin`` (Table 1's constant torque)
     or ``rolling_spring`` (the pair's spring, stored in hist) give them; zero without rolling
-    friction. A wall is body i with ri = 0."""
+    friction (the callers test B_MU_R first, so as not to load omega for nothing). A wall is
+    body i with ri = 0."""
     mu_r = blk[B_MU_R * LAW_BLOCK + t]
     zero = (0.0, 0.0, 0.0)
     if not mu_r > 0.0:
@@ -428,7 +455,7 @@ def _block_rolling(blk, t, k, hist, f, w_rel, ri, rj, dt):
 def _block_common(blk, t, hist):
     """Slot t after ``hertz_mindlin_block``: (row k, force on j (3-tuple), contact point,
     sliding), the new tangential spring stored in hist."""
-    k = int(blk[B_ROW * LAW_BLOCK + t])
+    k = np.uint64(blk[B_ROW * LAW_BLOCK + t])  # unsigned: no wraparound test (kernels._jit)
     hist[k, H_SHEAR_X] = blk[B_SX * LAW_BLOCK + t]
     hist[k, H_SHEAR_Y] = blk[(B_SX + 1) * LAW_BLOCK + t]
     hist[k, H_SHEAR_Z] = blk[(B_SX + 2) * LAW_BLOCK + t]
@@ -446,14 +473,36 @@ def block_result(blk, t, pair_i, pair_j, pos, omega, r_eq, hist, dt):
     torques about the mass centres with the rolling torque included, as ``law_hertz_mindlin``
     gives them."""
     k, f, (px, py, pz), sliding = _block_common(blk, t, hist)
-    i = pair_i[k]
-    j = pair_j[k]
-    w_rel = (omega[i, 0] - omega[j, 0], omega[i, 1] - omega[j, 1], omega[i, 2] - omega[j, 2])
-    mri, mrj = _block_rolling(blk, t, k, hist, f, w_rel, r_eq[i], r_eq[j], dt)
+    i = np.uint64(pair_i[k])
+    j = np.uint64(pair_j[k])
+    mri = mrj = (0.0, 0.0, 0.0)
+    if blk[B_MU_R * LAW_BLOCK + t] > 0.0:
+        w_rel = (omega[i, 0] - omega[j, 0], omega[i, 1] - omega[j, 1],
+                 omega[i, 2] - omega[j, 2])
+        mri, mrj = _block_rolling(blk, t, k, hist, f, w_rel, r_eq[i], r_eq[j], dt)
     cx, cy, cz = _cross(px - pos[i, 0], py - pos[i, 1], pz - pos[i, 2], -f[0], -f[1], -f[2])
     ti = (cx + mri[0], cy + mri[1], cz + mri[2])
     cx, cy, cz = _cross(px - pos[j, 0], py - pos[j, 1], pz - pos[j, 2], f[0], f[1], f[2])
     tj = (cx + mrj[0], cy + mrj[1], cz + mrj[2])
+    return k, i, j, f, ti, tj, sliding
+
+
+@jit(inline="always")
+def block_result_sphere(blk, t, pair_i, pair_j, omega, r_eq, hist, dt):
+    """``block_result`` for a slot of ``block_gather_sphere``: the force's torques about the
+    centres are -li n x f on i and -lj n x f on j (the lever arms are li n and -lj n)."""
+    k, f, (li, lj, _), sliding = _block_common(blk, t, hist)
+    i = np.uint64(pair_i[k])
+    j = np.uint64(pair_j[k])
+    mri = mrj = (0.0, 0.0, 0.0)
+    if blk[B_MU_R * LAW_BLOCK + t] > 0.0:
+        w_rel = (omega[i, 0] - omega[j, 0], omega[i, 1] - omega[j, 1],
+                 omega[i, 2] - omega[j, 2])
+        mri, mrj = _block_rolling(blk, t, k, hist, f, w_rel, r_eq[i], r_eq[j], dt)
+    cx, cy, cz = _cross(blk[B_NX * LAW_BLOCK + t], blk[(B_NX + 1) * LAW_BLOCK + t],
+                        blk[(B_NX + 2) * LAW_BLOCK + t], f[0], f[1], f[2])
+    ti = (mri[0] - li * cx, mri[1] - li * cy, mri[2] - li * cz)
+    tj = (mrj[0] - lj * cx, mrj[1] - lj * cy, mrj[2] - lj * cz)
     return k, i, j, f, ti, tj, sliding
 
 
@@ -463,9 +512,11 @@ def block_result_wall(blk, t, wall_p, pos, omega, r_eq, hist, dt):
     stored in hist, and (k, particle, force on it, torque on it, sliding) returned, as
     ``law_hertz_mindlin_wall`` gives them."""
     k, f, (px, py, pz), sliding = _block_common(blk, t, hist)
-    p = wall_p[k]
-    w_rel = (-omega[p, 0], -omega[p, 1], -omega[p, 2])
-    mri, mrj = _block_rolling(blk, t, k, hist, f, w_rel, 0.0, r_eq[p], dt)
+    p = np.uint64(wall_p[k])
+    mrj = (0.0, 0.0, 0.0)
+    if blk[B_MU_R * LAW_BLOCK + t] > 0.0:
+        w_rel = (-omega[p, 0], -omega[p, 1], -omega[p, 2])
+        mrj = _block_rolling(blk, t, k, hist, f, w_rel, 0.0, r_eq[p], dt)[1]
     cx, cy, cz = _cross(px - pos[p, 0], py - pos[p, 1], pz - pos[p, 2], f[0], f[1], f[2])
     return k, p, f, (cx + mrj[0], cy + mrj[1], cz + mrj[2]), sliding
 
@@ -551,6 +602,8 @@ def _body_point_mass(pos, quat, inertia, mass, k, px, py, pz, nx, ny, nz):
 @jit
 def _params(pair_params, a, b):
     """The named columns of pair_params[a, b] (law_params), tension as a bool."""
+    a = np.uint64(a)  # material ids: unsigned, no wraparound test (kernels._jit)
+    b = np.uint64(b)
     return (pair_params[a, b, P_ESTAR], pair_params[a, b, P_MU_S], pair_params[a, b, P_MU_R],
             pair_params[a, b, P_C_N], pair_params[a, b, P_C_T], pair_params[a, b, P_NU],
             pair_params[a, b, P_ALLOW_TENSION] > 0.5, pair_params[a, b, P_CONTACT_MASS] > 0.5,

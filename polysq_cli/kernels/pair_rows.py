@@ -11,10 +11,12 @@ Within a half, each touching row's law inputs are gathered into a block of ``LAW
 (``hertz_mindlin_block``) and its results are summed onto the particles in row order
 (``block_result``). No row's force or torques are written to memory.
 
-Sphere pairs only (``fused``): the closed-form geometry (``geom_pairs.sphere_gap``) is done in
-the same pass, row by row, instead of by ``geom_pairs.geom_sphere_sphere`` beforehand: a sphere
-contact costs little more than moving its rows through memory, so it pays for one pass only. Per
-row it writes only touch (nothing after the pass reads a sphere row's overlap, status or
+Sphere pairs only (``fused``, ``_sphere_half``): the closed-form geometry (that of
+``geom_pairs.geom_sphere_sphere``) is done in the same pass, row by row: a sphere contact costs
+little more than moving its rows through memory, so it pays for one pass only. A row apart is
+rejected on its squared centre distance, without a square root, and a touching row goes to the
+block by ``block_gather_sphere``, which uses the sphere's lever arms along the normal (no contact
+point, no mass-centre offset, no contact-point mass). Per row it writes only touch (nothing after the pass reads a sphere row's overlap, status or
 iterations, and the pass counts its contacts itself); it leaves the normal, point, overlap,
 status and iters arrays as they were.
 
@@ -30,13 +32,15 @@ every row True when the pair list or its arrays are new (``engine.forces``).
 halves split at a particle boundary, adding each wall's load to its total.
 """
 
+import math
+
 import numba
 import numpy as np
 
 from polysq_cli.kernels._jit import jit
-from polysq_cli.kernels.geom_pairs import sphere_gap
-from polysq_cli.kernels.law_hertz_mindlin import (LAW_BLOCK, block_gather, block_gather_wall,
-                                                  block_result, block_result_wall,
+from polysq_cli.kernels.law_hertz_mindlin import (LAW_BLOCK, block_gather, block_gather_sphere,
+                                                  block_gather_wall, block_result,
+                                                  block_result_sphere, block_result_wall,
                                                   clear_springs, hertz_mindlin_block)
 
 # part_stats columns of each half
@@ -62,6 +66,14 @@ def _sub(total, r, v):
     total[r, 2] -= v[2]
 
 
+@jit(inline="always")
+def _sum_pair(force_total, torque_total, i, j, f, ti, tj):
+    _sub(force_total, i, f)
+    _add(force_total, j, f)
+    _add(torque_total, i, ti)
+    _add(torque_total, j, tj)
+
+
 @jit
 def _flush(blk, cnt, pair_i, pair_j, pos, omega, r_eq, hist, dt, force_total, torque_total):
     """The law of a block's cnt contacts, then their sums in slot order. Returns the number
@@ -71,80 +83,29 @@ def _flush(blk, cnt, pair_i, pair_j, pos, omega, r_eq, hist, dt, force_total, to
     for t in range(cnt):
         k, i, j, f, ti, tj, slides = block_result(blk, t, pair_i, pair_j, pos, omega, r_eq,
                                                   hist, dt)
-        _sub(force_total, i, f)
-        _add(force_total, j, f)
-        _add(torque_total, i, ti)
-        _add(torque_total, j, tj)
+        _sum_pair(force_total, torque_total, i, j, f, ti, tj)
         if slides:
             sliding += 1
     return sliding
 
 
 @jit
-def _half(a, b, fused, rows, pair_i, pair_j, origin, shape_id, semi_axes, touch, overlap,
-          normal, point, status, iters, pos, vel, omega, quat, mass, inertia, r_eq, material_id,
-          pair_params, hist, dt, force_total, torque_total, blk, part_stats, q):
-    """rows[a:b] in order into force_total / torque_total; its counters into part_stats[q]."""
-    contacts = 0
-    n_iter = 0
+def _flush_spheres(blk, cnt, pair_i, pair_j, omega, r_eq, hist, dt, force_total,
+                   torque_total):
+    """``_flush`` for a block of ``block_gather_sphere``."""
+    hertz_mindlin_block(blk, cnt, dt)
     sliding = 0
-    best = -1.0
-    worst = -1
-    cnt = 0
-    # Lever arms: a sphere's mass centre is its geometric origin, bit for bit (kernels.pose), and
-    # the fused pass reads origin already.
-    lever = origin if fused else pos
-    for m in range(a, b):
-        k = rows[m]
-        i = pair_i[k]
-        j = pair_j[k]
-        if fused:
-            dx, dy, dz, d, ri, rj = sphere_gap(i, j, origin, shape_id, semi_axes)
-            if d >= ri + rj or d == 0.0:
-                # Coincident centres have no normal (the instability guard reports the overlap).
-                if touch[k]:
-                    touch[k] = False
-                    clear_springs(k, hist)
-                continue
-            s = ri / (ri + rj)
-            delta = ri + rj - d
-            touch[k] = True
-            nx = dx / d
-            ny = dy / d
-            nz = dz / d
-            px = origin[i, 0] + s * dx
-            py = origin[i, 1] + s * dy
-            pz = origin[i, 2] + s * dz
-        else:
-            n_iter += iters[k]
-            if not touch[k]:
-                clear_springs(k, hist)
-                continue
-            delta = overlap[k]
-            nx = normal[k, 0]
-            ny = normal[k, 1]
-            nz = normal[k, 2]
-            px = point[k, 0]
-            py = point[k, 1]
-            pz = point[k, 2]
-        contacts += 1
-        ratio = delta / min(r_eq[i], r_eq[j])
-        if ratio > best:
-            best = ratio
-            worst = k
-        if not delta > 0.0:
-            clear_springs(k, hist)
-            continue
-        block_gather(blk, cnt, k, i, j, delta, nx, ny, nz, px, py, pz, lever, vel, omega, quat,
-                     mass, inertia, r_eq, material_id, pair_params, hist)
-        cnt += 1
-        if cnt == LAW_BLOCK:
-            sliding += _flush(blk, cnt, pair_i, pair_j, lever, omega, r_eq, hist, dt,
-                              force_total, torque_total)
-            cnt = 0
-    if cnt:
-        sliding += _flush(blk, cnt, pair_i, pair_j, lever, omega, r_eq, hist, dt, force_total,
-                          torque_total)
+    for t in range(cnt):
+        k, i, j, f, ti, tj, slides = block_result_sphere(blk, t, pair_i, pair_j, omega, r_eq,
+                                                         hist, dt)
+        _sum_pair(force_total, torque_total, i, j, f, ti, tj)
+        if slides:
+            sliding += 1
+    return sliding
+
+
+@jit(inline="always")
+def _note_half(part_stats, q, contacts, n_iter, sliding, best, worst):
     part_stats[q, PS_CONTACTS] = contacts
     part_stats[q, PS_ITERATIONS] = n_iter
     part_stats[q, PS_SLIDING] = sliding
@@ -152,9 +113,124 @@ def _half(a, b, fused, rows, pair_i, pair_j, origin, shape_id, semi_axes, touch,
     part_stats[q, PS_WORST] = worst
 
 
+@jit
+def _sphere_half(a, b, rows, pair_i, pair_j, origin, shape_id, semi_axes, touch, vel, omega,
+                 mass, r_eq, material_id, pair_params, hist, dt, force_total, torque_total, blk,
+                 part_stats, q):
+    """rows[a:b] of sphere pairs, geometry included, in order into force_total /
+    torque_total; its counters into part_stats[q]."""
+    contacts = 0
+    sliding = 0
+    best = -1.0
+    worst = -1
+    cnt = 0
+    for m in range(a, b):
+        # Unsigned indices: numba tests a signed one for a negative (wrapped) index at every
+        # access; these are never negative (kernels._jit).
+        k = np.uint64(rows[m])
+        i = np.uint64(pair_i[k])
+        j = np.uint64(pair_j[k])
+        ri = semi_axes[np.uint64(shape_id[i]), 0]
+        rj = semi_axes[np.uint64(shape_id[j]), 0]
+        dx = origin[j, 0] - origin[i, 0]
+        dy = origin[j, 1] - origin[i, 1]
+        dz = origin[j, 2] - origin[i, 2]
+        d2 = dx * dx + dy * dy + dz * dz
+        reach = ri + rj
+        if d2 >= reach * reach or d2 == 0.0:
+            # Coincident centres have no normal (the instability guard reports the overlap).
+            if touch[k]:
+                touch[k] = False
+                clear_springs(k, hist)
+            continue
+        touch[k] = True
+        contacts += 1
+        d = math.sqrt(d2)
+        delta = reach - d
+        ratio = delta / min(r_eq[i], r_eq[j])
+        if ratio > best:
+            best = ratio
+            worst = rows[m]
+        if not delta > 0.0:
+            clear_springs(k, hist)
+            continue
+        inv = 1.0 / d
+        # The point where |X - O_i| / r_i = |X - O_j| / r_j, on the centre line.
+        li = d * (ri / reach)
+        block_gather_sphere(blk, cnt, k, i, j, delta, dx * inv, dy * inv, dz * inv, li, d - li,
+                            vel, omega, mass, r_eq, material_id, pair_params, hist)
+        cnt += 1
+        if cnt == LAW_BLOCK:
+            sliding += _flush_spheres(blk, cnt, pair_i, pair_j, omega, r_eq, hist, dt,
+                                      force_total, torque_total)
+            cnt = 0
+    if cnt:
+        sliding += _flush_spheres(blk, cnt, pair_i, pair_j, omega, r_eq, hist, dt, force_total,
+                                  torque_total)
+    _note_half(part_stats, q, contacts, 0, sliding, best, worst)
+
+
+@jit
+def _general_half(a, b, rows, pair_i, pair_j, touch, overlap, normal, point, iters, pos, vel,
+                  omega, quat, mass, inertia, r_eq, material_id, pair_params, hist, dt,
+                  force_total, torque_total, blk, part_stats, q):
+    """rows[a:b] after their geometry, in order into force_total / torque_total; its
+    counters into part_stats[q]."""
+    contacts = 0
+    n_iter = 0
+    sliding = 0
+    best = -1.0
+    worst = -1
+    cnt = 0
+    for m in range(a, b):
+        k = np.uint64(rows[m])
+        n_iter += iters[k]
+        if not touch[k]:
+            clear_springs(k, hist)
+            continue
+        i = np.uint64(pair_i[k])
+        j = np.uint64(pair_j[k])
+        delta = overlap[k]
+        contacts += 1
+        ratio = delta / min(r_eq[i], r_eq[j])
+        if ratio > best:
+            best = ratio
+            worst = rows[m]
+        if not delta > 0.0:
+            clear_springs(k, hist)
+            continue
+        block_gather(blk, cnt, k, i, j, delta, normal[k, 0], normal[k, 1], normal[k, 2],
+                     point[k, 0], point[k, 1], point[k, 2], pos, vel, omega, quat, mass,
+                     inertia, r_eq, material_id, pair_params, hist)
+        cnt += 1
+        if cnt == LAW_BLOCK:
+            sliding += _flush(blk, cnt, pair_i, pair_j, pos, omega, r_eq, hist, dt,
+                              force_total, torque_total)
+            cnt = 0
+    if cnt:
+        sliding += _flush(blk, cnt, pair_i, pair_j, pos, omega, r_eq, hist, dt, force_total,
+                          torque_total)
+    _note_half(part_stats, q, contacts, n_iter, sliding, best, worst)
+
+
+@jit
+def _half(a, b, fused, rows, pair_i, pair_j, origin, shape_id, semi_axes, touch, overlap,
+          normal, point, iters, pos, vel, omega, quat, mass, inertia, r_eq, material_id,
+          pair_params, hist, dt, force_total, torque_total, blk, part_stats, q):
+    """rows[a:b] into force_total / torque_total, by the sphere pass or the general one."""
+    if fused:
+        _sphere_half(a, b, rows, pair_i, pair_j, origin, shape_id, semi_axes, touch, vel, omega,
+                     mass, r_eq, material_id, pair_params, hist, dt, force_total, torque_total,
+                     blk, part_stats, q)
+    else:
+        _general_half(a, b, rows, pair_i, pair_j, touch, overlap, normal, point, iters, pos,
+                      vel, omega, quat, mass, inertia, r_eq, material_id, pair_params, hist, dt,
+                      force_total, torque_total, blk, part_stats, q)
+
+
 @jit(parallel=True)
 def pair_rows(fused, rows, pair_i, pair_j, origin, shape_id, semi_axes, touch, overlap, normal,
-              point, status, iters, pos, vel, omega, quat, mass, inertia, r_eq, material_id,
+              point, iters, pos, vel, omega, quat, mass, inertia, r_eq, material_id,
               pair_params, hist, dt, force_total, torque_total, spare_force, spare_torque,
               part_stats, law_block):
     """Law and sums of every row of ``rows`` (module docstring).
@@ -165,8 +241,8 @@ def pair_rows(fused, rows, pair_i, pair_j, origin, shape_id, semi_axes, touch, o
     rows : (K,) int64 ascending, the rows of two active particles.
     pair_i, pair_j : (C,) int64. origin : (N, 3) geometric origins (m); shape_id : (N,) int64;
     semi_axes : (S, 6) (column 0 a sphere's radius, m): the fused geometry's.
-    touch, overlap, normal, point, status, iters : the geometry of each row (geom_pairs): read,
-    or, fused, touch read and written (module docstring) and the others left alone.
+    touch, overlap, normal, point, iters : the geometry of each row (geom_pairs): read, or,
+    fused, touch read and written (module docstring) and the others left alone.
     pos, vel, omega, quat, mass, inertia, r_eq, material_id, pair_params, hist, dt : as in
     ``law_hertz_mindlin``.
     force_total, torque_total : (N, 3), accumulated into (not cleared).
@@ -183,15 +259,15 @@ def pair_rows(fused, rows, pair_i, pair_j, origin, shape_id, semi_axes, touch, o
     for q in numba.prange(2):
         if q == 0:
             _half(0, split, fused, rows, pair_i, pair_j, origin, shape_id, semi_axes, touch,
-                  overlap, normal, point, status, iters, pos, vel, omega, quat, mass, inertia,
+                  overlap, normal, point, iters, pos, vel, omega, quat, mass, inertia,
                   r_eq, material_id, pair_params, hist, dt, force_total, torque_total,
                   law_block[0], part_stats, 0)
         else:
             spare_force[:n, :] = 0.0
             spare_torque[:n, :] = 0.0
             _half(split, rows.shape[0], fused, rows, pair_i, pair_j, origin, shape_id, semi_axes,
-                  touch, overlap, normal, point, status, iters, pos, vel, omega, quat, mass,
-                  inertia, r_eq, material_id, pair_params, hist, dt, spare_force, spare_torque,
+                  touch, overlap, normal, point, iters, pos, vel, omega, quat, mass, inertia,
+                  r_eq, material_id, pair_params, hist, dt, spare_force, spare_torque,
                   law_block[1], part_stats, 1)
     for p in numba.prange(n):
         for d in range(3):
@@ -218,7 +294,7 @@ def _flush_walls(blk, cnt, wall_p, wall_w, pos, omega, r_eq, hist, dt, force_tot
         k, p, f, tp, slides = block_result_wall(blk, t, wall_p, pos, omega, r_eq, hist, dt)
         _add(force_total, p, f)
         _add(torque_total, p, tp)
-        _sub(wall_total, wall_w[k], f)
+        _sub(wall_total, np.uint64(wall_w[k]), f)
         if slides:
             sliding += 1
     return sliding
@@ -235,10 +311,10 @@ def _wall_range(a, b, wall_p, wall_w, overlap, normal, point, pos, vel, omega, q
         if not overlap[r] > 0.0:
             clear_springs(r, hist)
             continue
-        block_gather_wall(blk, cnt, r, wall_p[r], wall_w[r], overlap[r], normal[r, 0],
-                          normal[r, 1], normal[r, 2], point[r, 0], point[r, 1], point[r, 2],
-                          pos, vel, omega, quat, mass, inertia, r_eq, material_id, wall_vel,
-                          wall_material, pair_params, hist)
+        block_gather_wall(blk, cnt, r, np.uint64(wall_p[r]), np.uint64(wall_w[r]), overlap[r],
+                          normal[r, 0], normal[r, 1], normal[r, 2], point[r, 0], point[r, 1],
+                          point[r, 2], pos, vel, omega, quat, mass, inertia, r_eq, material_id,
+                          wall_vel, wall_material, pair_params, hist)
         cnt += 1
         if cnt == LAW_BLOCK:
             sliding += _flush_walls(blk, cnt, wall_p, wall_w, pos, omega, r_eq, hist, dt,

@@ -169,9 +169,8 @@ def _pairs(part, shp, pose, pairs, pscr, pair_params, tol, max_iter, dt, stats, 
     stats[S_FAILURES] += failures
     c, n_iter, sliding, best, worst = pair_rows(
         fused, law_rows, pair_i, pair_j, origin, shape_id, semi_axes, touch, overlap, normal,
-        point, status, iters, pos, vel, omega, quat, mass, inertia, r_eq, material_id,
-        pair_params, hist, dt, force_total, torque_total, spare_force, spare_torque, part_stats,
-        law_block)
+        point, iters, pos, vel, omega, quat, mass, inertia, r_eq, material_id, pair_params, hist,
+        dt, force_total, torque_total, spare_force, spare_torque, part_stats, law_block)
     if worst >= 0:
         _note(stats, fstats, best, pair_i[worst], pair_j[worst], WORST_PAIR, -1)
     stats[S_ITERATIONS] += n_iter

@@ -190,7 +190,7 @@ def test_pile_at_rest_does_not_drift_or_gain_kinetic_energy(model):
     row = bs.pile("cube", 3000, rolling_model=model)
     assert row.outcome == "stable", row.reason
     assert row.extra["drift"] < 1e-3                 # centre of mass, in d_eq
-    assert row.extra["ke_tail"] <= 1.5 * max(row.extra["ke_start"], 1e-12)
+    assert row.extra["ke_tail"] <= 1.5 * max(row.extra["ke_head"], 1e-12)
     assert row.extra["vmax"] < bs.CREEP_SPEED
     assert row.steps == 3000
 
