@@ -467,6 +467,18 @@ def _block_common(blk, t, hist):
 
 
 @jit(inline="always")
+def _pair_rolling(blk, t, k, i, j, hist, f, omega, r_eq, dt):
+    """``_block_rolling`` of pair slot t (rows k, particles i and j), omega loaded only when
+    the pair has rolling friction."""
+    if blk[B_MU_R * LAW_BLOCK + t] > 0.0:
+        w_rel = (omega[i, 0] - omega[j, 0], omega[i, 1] - omega[j, 1],
+                 omega[i, 2] - omega[j, 2])
+        return _block_rolling(blk, t, k, hist, f, w_rel, r_eq[i], r_eq[j], dt)
+    zero = (0.0, 0.0, 0.0)
+    return zero, zero
+
+
+@jit(inline="always")
 def block_result(blk, t, pair_i, pair_j, pos, omega, r_eq, hist, dt):
     """Slot t of a block of particle-particle rows after ``hertz_mindlin_block``: its springs
     stored in hist, and (k, i, j, force on j, torque on i, torque on j, sliding) returned, the
@@ -475,11 +487,7 @@ def block_result(blk, t, pair_i, pair_j, pos, omega, r_eq, hist, dt):
     k, f, (px, py, pz), sliding = _block_common(blk, t, hist)
     i = np.uint64(pair_i[k])
     j = np.uint64(pair_j[k])
-    mri = mrj = (0.0, 0.0, 0.0)
-    if blk[B_MU_R * LAW_BLOCK + t] > 0.0:
-        w_rel = (omega[i, 0] - omega[j, 0], omega[i, 1] - omega[j, 1],
-                 omega[i, 2] - omega[j, 2])
-        mri, mrj = _block_rolling(blk, t, k, hist, f, w_rel, r_eq[i], r_eq[j], dt)
+    mri, mrj = _pair_rolling(blk, t, k, i, j, hist, f, omega, r_eq, dt)
     cx, cy, cz = _cross(px - pos[i, 0], py - pos[i, 1], pz - pos[i, 2], -f[0], -f[1], -f[2])
     ti = (cx + mri[0], cy + mri[1], cz + mri[2])
     cx, cy, cz = _cross(px - pos[j, 0], py - pos[j, 1], pz - pos[j, 2], f[0], f[1], f[2])
@@ -494,11 +502,7 @@ def block_result_sphere(blk, t, pair_i, pair_j, omega, r_eq, hist, dt):
     k, f, (li, lj, _), sliding = _block_common(blk, t, hist)
     i = np.uint64(pair_i[k])
     j = np.uint64(pair_j[k])
-    mri = mrj = (0.0, 0.0, 0.0)
-    if blk[B_MU_R * LAW_BLOCK + t] > 0.0:
-        w_rel = (omega[i, 0] - omega[j, 0], omega[i, 1] - omega[j, 1],
-                 omega[i, 2] - omega[j, 2])
-        mri, mrj = _block_rolling(blk, t, k, hist, f, w_rel, r_eq[i], r_eq[j], dt)
+    mri, mrj = _pair_rolling(blk, t, k, i, j, hist, f, omega, r_eq, dt)
     cx, cy, cz = _cross(blk[B_NX * LAW_BLOCK + t], blk[(B_NX + 1) * LAW_BLOCK + t],
                         blk[(B_NX + 2) * LAW_BLOCK + t], f[0], f[1], f[2])
     ti = (mri[0] - li * cx, mri[1] - li * cy, mri[2] - li * cz)

@@ -105,6 +105,14 @@ def _flush_spheres(blk, cnt, pair_i, pair_j, omega, r_eq, hist, dt, force_total,
 
 
 @jit(inline="always")
+def _deepest(ratio, row, best, worst):
+    """The running largest overlap ratio and its row (the first one on ties)."""
+    if ratio > best:
+        return ratio, row
+    return best, worst
+
+
+@jit(inline="always")
 def _note_half(part_stats, q, contacts, n_iter, sliding, best, worst):
     part_stats[q, PS_CONTACTS] = contacts
     part_stats[q, PS_ITERATIONS] = n_iter
@@ -147,10 +155,7 @@ def _sphere_half(a, b, rows, pair_i, pair_j, origin, shape_id, semi_axes, touch,
         contacts += 1
         d = math.sqrt(d2)
         delta = reach - d
-        ratio = delta / min(r_eq[i], r_eq[j])
-        if ratio > best:
-            best = ratio
-            worst = rows[m]
+        best, worst = _deepest(delta / min(r_eq[i], r_eq[j]), rows[m], best, worst)
         if not delta > 0.0:
             clear_springs(k, hist)
             continue
@@ -192,10 +197,7 @@ def _general_half(a, b, rows, pair_i, pair_j, touch, overlap, normal, point, ite
         j = np.uint64(pair_j[k])
         delta = overlap[k]
         contacts += 1
-        ratio = delta / min(r_eq[i], r_eq[j])
-        if ratio > best:
-            best = ratio
-            worst = rows[m]
+        best, worst = _deepest(delta / min(r_eq[i], r_eq[j]), rows[m], best, worst)
         if not delta > 0.0:
             clear_springs(k, hist)
             continue
