@@ -49,7 +49,14 @@ def _alive(pid: int) -> bool:
 @pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="needs /proc (Linux)")
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT], ids=["SIGTERM", "SIGINT"])
 def test_a_signalled_sweep_stops_its_cases_and_resumes(tmp_path, sig):
-    (tmp_path / "base.yaml").write_text(MINI.read_text())
+    # Packing runs its full max_time (1 s simulated, a few s of wall time), so that both cases
+    # are seen packing at once: a stage's checkpoint is removed when the stage ends, and the
+    # mini case's packing comes to rest in well under a second once the kernels are fast.
+    stop = "max_time: 0.3, kinetic_energy_per_particle: 1.0e-7, max_speed: 0.03"
+    mini = MINI.read_text()
+    assert mini.count(stop) == 1
+    endless = "max_time: 1.0, kinetic_energy_per_particle: 1.0e-30, max_speed: 1.0e-12"
+    (tmp_path / "base.yaml").write_text(mini.replace(stop, endless))
     sweep = tmp_path / "sweep.yaml"
     sweep.write_text(SWEEP)
     folder = tmp_path / "out" / "sig"
