@@ -16,7 +16,8 @@ put a touching row's inputs into a slot of a block of ``LAW_BLOCK`` contacts (co
 ``hertz_mindlin_block`` evaluates a block with every branch of ``hertz_mindlin`` written as a
 selection (LLVM vectorises it, about 3 x faster per contact than the scalar function on this
 machine), and ``block_result`` / ``block_result_wall`` store a slot's springs and return its
-force and torques.
+force and torques. Sphere pairs have their own pair (``block_gather_sphere`` /
+``block_result_sphere``), which uses the lever arms along the normal instead of a contact point.
 
 Conventions. n is the unit normal from body i to body j. v_rel is the velocity of j relative to i
 at the contact point, so v_n = v_rel . n > 0 means separating and delta_dot = -v_n. The force
