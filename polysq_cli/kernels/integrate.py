@@ -33,16 +33,23 @@ from polysq_cli.kernels.quat import (equal_moments, quat_mul, quat_normalize, qu
 
 
 @jit(inline="always")
+def cos_sinc_series(x2):
+    """(cos x, sin x / x) by their Taylor series to x^9, in x2 = x^2; for x2 < 0.01 the first
+    omitted terms are below 3e-17 relative (round-off)."""
+    return (1.0 - x2 * (0.5 - x2 * (1.0 / 24.0 - x2 * (1.0 / 720.0 - x2 * (1.0 / 40320.0)))),
+            1.0 - x2 * (1.0 / 6.0 - x2 * (1.0 / 120.0 - x2 * (1.0 / 5040.0 - x2 * (
+                1.0 / 362880.0)))))
+
+
+@jit(inline="always")
 def cos_sin(x):
     """(cos x, sin x). Below |x| = 0.1 rad (every rotation of a stable step: a particle turns by
-    |omega| dt, about 1e-4 rad in the hopper) by their Taylor series to x^9, whose first omitted
-    terms are below 3e-17 relative (round-off); libm's two calls cost about a third of the
-    integration kernel."""
+    |omega| dt, about 1e-4 rad in the hopper) by ``cos_sinc_series``; libm's two calls cost
+    about a third of the integration kernel."""
     x2 = x * x
     if x2 < 0.01:
-        return (1.0 - x2 * (0.5 - x2 * (1.0 / 24.0 - x2 * (1.0 / 720.0 - x2 * (1.0 / 40320.0)))),
-                x * (1.0 - x2 * (1.0 / 6.0 - x2 * (1.0 / 120.0 - x2 * (1.0 / 5040.0 - x2 * (
-                    1.0 / 362880.0))))))
+        c, sinc = cos_sinc_series(x2)
+        return c, x * sinc
     return math.cos(x), math.sin(x)
 
 
@@ -129,16 +136,15 @@ def isotropic_rotate(dt, qw, qx, qy, qz, lx, ly, lz, i_iso):
     that L (lx, ly, lz) is in the WORLD frame and ``i_iso`` is the common moment (kg m^2);
     returns the renormalised quaternion only. Exact (no splitting error), with one sine and
     cosine instead of NO_SQUISH's five sub-rotations, and for a stable step none at all: below
-    theta/2 = 0.1 rad, cos(a |L|) and sin(a |L|) / |L| (a = dt / (2 I)) are the Taylor series of
-    ``cos_sin`` in a^2 |L|^2, which needs no |L| and so no square root (L = 0 gives q).
+    theta/2 = 0.1 rad, cos(a |L|) and sin(a |L|) / |L| (a = dt / (2 I)) come from
+    ``cos_sinc_series`` of a^2 |L|^2, which needs no |L| and so no square root (L = 0 gives q).
     """
     a = 0.5 * dt / i_iso
     l2 = lx * lx + ly * ly + lz * lz
     x2 = a * a * l2
     if x2 < 0.01:
-        c = 1.0 - x2 * (0.5 - x2 * (1.0 / 24.0 - x2 * (1.0 / 720.0 - x2 * (1.0 / 40320.0))))
-        s = a * (1.0 - x2 * (1.0 / 6.0 - x2 * (1.0 / 120.0 - x2 * (1.0 / 5040.0 - x2 * (
-            1.0 / 362880.0)))))
+        c, sinc = cos_sinc_series(x2)
+        s = a * sinc
     else:
         norm = math.sqrt(l2)
         c = math.cos(a * norm)

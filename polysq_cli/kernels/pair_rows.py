@@ -15,10 +15,10 @@ Sphere pairs only (``fused``, ``_sphere_half``): the closed-form geometry (that 
 ``geom_pairs.geom_sphere_sphere``) is done in the same pass, row by row: a sphere contact costs
 little more than moving its rows through memory, so it pays for one pass only. A row apart is
 rejected on its squared centre distance, without a square root, and a touching row goes to the
-block by ``block_gather_sphere``, which uses the sphere's lever arms along the normal (no contact
-point, no mass-centre offset, no contact-point mass). Per row it writes only touch (nothing after the pass reads a sphere row's overlap, status or
-iterations, and the pass counts its contacts itself); it leaves the normal, point, overlap,
-status and iters arrays as they were.
+block by ``block_gather_sphere``, which uses the sphere's lever arms along the normal (no
+contact point, no mass-centre offset, no contact-point mass). Per row it writes only touch
+(nothing after the pass reads a sphere row's overlap, status or iterations, and the pass counts
+its contacts itself); it leaves the normal, point, overlap, status and iters arrays as they were.
 
 Springs (H_SHEAR_*, H_ROLL_*) are cleared on rows that do not touch, as ``law_hertz_mindlin``
 clears them; H_WARM is the geometry's (the fused pass keeps it 0, as ``geom_sphere_sphere``
