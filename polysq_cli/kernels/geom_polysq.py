@@ -174,7 +174,7 @@ def contact_polysq(Oi, Ri, semi_i, n1i, n2i, Oj, Rj, semi_j, n1j, n2j, warm, Xw,
         gap = separation_at(X, Oi, Ri, semi_i, n1i, n2i, Oj, Rj, semi_j, n1j, n2j)
         return status, False, 0.0, 0.0, 0.0, 0.0, X, mu, found, iters, tried, gap
     ok, overlap, nx, ny, nz = finish_contact(X, Oi, Ri, semi_i, n1i, n2i, Oj, Rj, semi_j, n1j,
-                                             n2j, tol, max_iter)
+                                             n2j)
     if not ok:
         return MAX_ITER, False, 0.0, 0.0, 0.0, 0.0, X, mu, found, iters, tried, 0.0
     return status, True, overlap, nx, ny, nz, X, mu, found, iters, tried, 0.0

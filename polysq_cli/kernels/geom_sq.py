@@ -424,27 +424,43 @@ def surface_along(X, nx, ny, nz, O, R, semi, n1, n2, oct_code, tol, max_iter):
 
 
 @jit
-def finish_contact(X, Oi, Ri, semi_i, n1i, n2i, Oj, Rj, semi_j, n1j, n2j, tol, max_iter):
+def finish_contact(X, Oi, Ri, semi_i, n1i, n2i, Oj, Rj, semi_j, n1j, n2j):
     """Normal and overlap from a midway point X.
 
     The normal is the paper's n = grad g_i(X) / |grad g_i(X)|, from body i to body j. The overlap
     is measured between the two surface points that are deepest along n, the support points
-    x_i(n) and x_j(-n): delta = h_i(n) + h_j(-n) - n . (O_j - O_i) (closed form, PHYSICS.md §3).
-    For smooth bodies this equals the paper's gamma - beta along the ray through X (1-D Newton)
-    to second order in the overlap, but the ray through X can miss the deepest point of a sharp
-    feature: for the hemisphere's 0.01 mm rim pressed into a flat face the ray gives 4 % of the
-    true penetration, the support points give it exactly. The result is the minimum
-    translational distance evaluated at n, so a normal error enters only quadratically.
+    x_i(n) and x_j(-n): delta = h_i(n) + h_j(-n) - n . (O_j - O_i) (PHYSICS.md §3). For smooth
+    bodies this equals the paper's gamma - beta along the ray through X (1-D Newton) to second
+    order in the overlap, but the ray through X can miss the deepest point of a sharp feature:
+    for the hemisphere's 0.01 mm rim pressed into a flat face the ray gives 4 % of the true
+    penetration, the support points give it exactly. The result is the minimum translational
+    distance evaluated at n, so a normal error enters only quadratically.
+
+    The support points come from X itself, by homogeneity: the gauge is of degree one about each
+    origin, so its gradient is the same at X and at O + (X - O) / g(X), the surface point on the
+    ray from O through X. That point has the outward normal n, so it is x_i(n) exactly, with
+    h_i(n) = n . (X - O_i) / g_i(X). At the midway point grad g_j(X) is opposite to n, so
+    O_j + (X - O_j) / g_j(X) is x_j(-n) to the solve's tolerance: a point of body j, whose
+    height along -n is below h_j(-n) by the square of the residual's angle (1e-16 at the default
+    tolerance). Two gauge evaluations instead of the two support points' powers (4 to 6 ``pow``
+    each for n != 2). Where a gauge is 0 (X at an origin: bodies inside each other) the support
+    points are computed (``support_gap``).
     Returns (ok, overlap, nx, ny, nz).
     """
-    g, gx, gy, gz = gauge_grad_world(X, Oi, Ri, semi_i, n1i, n2i, -1)
+    gi, gx, gy, gz = gauge_grad_world(X, Oi, Ri, semi_i, n1i, n2i, -1)
     norm = math.sqrt(gx * gx + gy * gy + gz * gz)
     if not (norm > 0.0 and finite(norm)):
         return False, 0.0, 0.0, 0.0, 0.0
     nx = gx / norm
     ny = gy / norm
     nz = gz / norm
-    overlap = -support_gap(nx, ny, nz, Oi, Ri, semi_i, n1i, n2i, Oj, Rj, semi_j, n1j, n2j)
+    gj = gauge_world(X, Oj, Rj, semi_j, n1j, n2j, -1)
+    if gi > 0.0 and gj > 0.0:
+        hi = (nx * (X[0] - Oi[0]) + ny * (X[1] - Oi[1]) + nz * (X[2] - Oi[2])) / gi
+        hj = -(nx * (X[0] - Oj[0]) + ny * (X[1] - Oj[1]) + nz * (X[2] - Oj[2])) / gj
+        overlap = hi + hj - (nx * (Oj[0] - Oi[0]) + ny * (Oj[1] - Oi[1]) + nz * (Oj[2] - Oi[2]))
+    else:
+        overlap = -support_gap(nx, ny, nz, Oi, Ri, semi_i, n1i, n2i, Oj, Rj, semi_j, n1j, n2j)
     return finite(overlap), overlap, nx, ny, nz
 
 
@@ -533,7 +549,7 @@ def contact_sq(Oi, Ri, semi_i, n1i, n2i, Oj, Rj, semi_j, n1j, n2j, warm, Xw, muw
             if status == CONVERGED else 0.0
         return status, False, 0.0, 0.0, 0.0, 0.0, X, mu, iters, gap
     ok, overlap, nx, ny, nz = finish_contact(X, Oi, Ri, semi_i, n1i, n2i, Oj, Rj, semi_j, n1j,
-                                             n2j, tol, max_iter)
+                                             n2j)
     if not ok:
         return MAX_ITER, False, 0.0, 0.0, 0.0, 0.0, X, mu, iters, 0.0
     return status, True, overlap, nx, ny, nz, X, mu, iters, 0.0
