@@ -15,7 +15,7 @@ import math
 
 from polysq_cli.kernels._jit import jit
 from polysq_cli.kernels.geom_sq import (CONVERGED, MAX_ITER, finish_contact, in_octant,
-                                        midway_solve, no_contact, octant_of, rescue,
+                                        midway_solve, no_contact, octant_of, overlap_at, rescue,
                                         segment_guess, separation_at)
 from polysq_cli.kernels.obb import body_box, centre_in_a, obb_overlap, rel_rotation
 from polysq_cli.kernels.quat import rot_apply_t
@@ -112,19 +112,24 @@ def contact_polysq(Oi, Ri, semi_i, n1i, n2i, Oj, Rj, semi_j, n1j, n2j, warm, Xw,
     seg = Oi
     mu = -1.0
     t = 2.0
+    G = (0.0, 0.0, 0.0)
+    tj = 2.0
     status = MAX_ITER
     # A warm octant pair whose solution passes the octant check is the unique midway point:
     # the box test is then not needed at all (the common case of a lasting contact).
     if warm and octw >= 0:
         tried += 1
-        st, Xs, mus, ts, it = midway_solve(Oi, Ri, semi_i, n1i, n2i, octw // 8, Oj, Rj, semi_j,
-                                           n1j, n2j, octw % 8, Xw, muw, tol, max_iter)
+        st, Xs, mus, ts, it, Gs, tjs = midway_solve(Oi, Ri, semi_i, n1i, n2i, octw // 8, Oj, Rj,
+                                                    semi_j, n1j, n2j, octw % 8, Xw, muw, tol,
+                                                    max_iter)
         iters += it
         X = Xs
         mu = mus
         if st == CONVERGED and _accepts(Xs, Oi, Ri, octw // 8, Oj, Rj, octw % 8):
             found = octw
             t = ts
+            G = Gs
+            tj = tjs
             status = CONVERGED
     if found < 0:
         mask = surviving_octant_pairs(Oi, Ri, semi_i, Oj, Rj, semi_j)
@@ -147,18 +152,21 @@ def contact_polysq(Oi, Ri, semi_i, n1i, n2i, Oj, Rj, semi_j, n1j, n2j, warm, Xw,
                 continue
             tried += 1
             guess = Xw if warm else seg
-            st, Xs, mus, ts, it = midway_solve(Oi, Ri, semi_i, n1i, n2i, p // 8, Oj, Rj,
-                                               semi_j, n1j, n2j, p % 8, guess,
-                                               muw if warm else -1.0, tol, max_iter)
+            st, Xs, mus, ts, it, Gs, tjs = midway_solve(Oi, Ri, semi_i, n1i, n2i, p // 8, Oj, Rj,
+                                                        semi_j, n1j, n2j, p % 8, guess,
+                                                        muw if warm else -1.0, tol, max_iter)
             iters += it
             X = Xs
             mu = mus
             if st == CONVERGED and _accepts(Xs, Oi, Ri, p // 8, Oj, Rj, p % 8):
                 found = p
                 t = ts
+                G = Gs
+                tj = tjs
                 status = CONVERGED
                 break
-    if found < 0:
+    solved = found >= 0  # X, G, t, tj from an accepted midway_solve
+    if not solved:
         sep, X, mu, t, it, gap = rescue(X, mu, Oi, Ri, semi_i, n1i, n2i, -1, Oj, Rj, semi_j,
                                          n1j, n2j, -1, seg, tol, max_iter)
         iters += it
@@ -173,8 +181,12 @@ def contact_polysq(Oi, Ri, semi_i, n1i, n2i, Oj, Rj, semi_j, n1j, n2j, warm, Xw,
     if t >= 1.0:
         gap = separation_at(X, Oi, Ri, semi_i, n1i, n2i, Oj, Rj, semi_j, n1j, n2j)
         return status, False, 0.0, 0.0, 0.0, 0.0, X, mu, found, iters, tried, gap
-    ok, overlap, nx, ny, nz = finish_contact(X, Oi, Ri, semi_i, n1i, n2i, Oj, Rj, semi_j, n1j,
-                                             n2j)
+    if solved:
+        ok, overlap, nx, ny, nz = overlap_at(X, G, t, tj, Oi, Ri, semi_i, n1i, n2i, Oj, Rj,
+                                             semi_j, n1j, n2j)
+    else:
+        ok, overlap, nx, ny, nz = finish_contact(X, Oi, Ri, semi_i, n1i, n2i, Oj, Rj, semi_j,
+                                                 n1j, n2j)
     if not ok:
         return MAX_ITER, False, 0.0, 0.0, 0.0, 0.0, X, mu, found, iters, tried, 0.0
     return status, True, overlap, nx, ny, nz, X, mu, found, iters, tried, 0.0

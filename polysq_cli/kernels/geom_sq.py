@@ -175,15 +175,21 @@ def midway_solve(Oi, Ri, semi_i, n1i, n2i, oct_i, Oj, Rj, semi_j, n1j, n2j, oct_
 
     Returns
     -------
-    (status, X, mu, t, iterations) with X a 3-tuple and t = g_i(X) the common gauge value.
+    (status, X, mu, t, iterations, G, tj) with X a 3-tuple, t = g_i(X) the common gauge value,
+    G = grad q_i(X) (a 3-tuple along the contact normal) and tj = g_j(X): the last evaluation,
+    from which ``overlap_at`` finishes a contact without evaluating anything again.
+
+    Evaluations. The Hessians at the starting point are taken at once, with its gradients: a
+    warm start almost never meets the tolerance as it is (a bed at rest moves its contacts by
+    about 1e-6 of their size per step), so testing it first would cost two gradients that the
+    Hessians then repeat. Later iterations test the residual from the line search's gradients
+    before any Hessian: the last iteration's line search gives the residual that ends the solve.
     """
     X = X0
     mu = mu0
-    # The residual at X comes from gradients alone, so convergence is tested before any
-    # Hessian is evaluated: a converged warm start costs two gradients, and the last iteration's
-    # line search already gives the residual that ends the solve.
-    qi, ix, iy, iz = _q_grad_world(X, Oi, Ri, semi_i, n1i, n2i, oct_i)
-    qj, jx, jy, jz = _q_grad_world(X, Oj, Rj, semi_j, n1j, n2j, oct_j)
+    qi, ix, iy, iz, ixx, iyy, izz, ixy, ixz, iyz = _q_world(X, Oi, Ri, semi_i, n1i, n2i, oct_i)
+    qj, jx, jy, jz, jxx, jyy, jzz, jxy, jxz, jyz = _q_world(X, Oj, Rj, semi_j, n1j, n2j, oct_j)
+    fresh = True  # the Hessians are those of X
     if not mu > 0.0:
         nj = math.sqrt(jx * jx + jy * jy + jz * jz)
         ni = math.sqrt(ix * ix + iy * iy + iz * iz)
@@ -196,11 +202,15 @@ def midway_solve(Oi, Ri, semi_i, n1i, n2i, oct_i, Oj, Rj, semi_j, n1j, n2j, oct_
         phi = r1x * r1x + r1y * r1y + r1z * r1z + r2 * r2
         gnorm = math.sqrt(ix * ix + iy * iy + iz * iz)
         if not (finite(r1x + r1y + r1z + r2) and finite(gnorm)):
-            return NOT_FINITE, X, mu, math.sqrt(abs(qi)), it
+            return NOT_FINITE, X, mu, math.sqrt(abs(qi)), it, (ix, iy, iz), math.sqrt(abs(qj))
         if math.sqrt(r1x * r1x + r1y * r1y + r1z * r1z) <= tol * gnorm and abs(r2) <= tol * qi:
-            return CONVERGED, X, mu, math.sqrt(qi), it
-        _, _, _, _, ixx, iyy, izz, ixy, ixz, iyz = _q_world(X, Oi, Ri, semi_i, n1i, n2i, oct_i)
-        _, _, _, _, jxx, jyy, jzz, jxy, jxz, jyz = _q_world(X, Oj, Rj, semi_j, n1j, n2j, oct_j)
+            return CONVERGED, X, mu, math.sqrt(qi), it, (ix, iy, iz), math.sqrt(qj)
+        if not fresh:
+            _, _, _, _, ixx, iyy, izz, ixy, ixz, iyz = _q_world(X, Oi, Ri, semi_i, n1i, n2i,
+                                                                oct_i)
+            _, _, _, _, jxx, jyy, jzz, jxy, jxz, jyz = _q_world(X, Oj, Rj, semi_j, n1j, n2j,
+                                                                oct_j)
+        fresh = False
         cx = ix - jx
         cy = iy - jy
         cz = iz - jz
@@ -228,10 +238,10 @@ def midway_solve(Oi, Ri, semi_i, n1i, n2i, oct_i, Oj, Rj, semi_j, n1j, n2j, oct_
                                       -r1z - rho * cz * r2)
         ok2, wx, wy, wz = solve_sym3(axx, ayy, azz, axy, axz, ayz, jx, jy, jz)
         if not (ok1 and ok2):
-            return SINGULAR, X, mu, math.sqrt(qi), it
+            return SINGULAR, X, mu, math.sqrt(qi), it, (ix, iy, iz), math.sqrt(qj)
         den = cx * wx + cy * wy + cz * wz
         if den == 0.0:
-            return SINGULAR, X, mu, math.sqrt(qi), it
+            return SINGULAR, X, mu, math.sqrt(qi), it, (ix, iy, iz), math.sqrt(qj)
         dmu = (cx * ux + cy * uy + cz * uz + r2) / den
         dx = ux - wx * dmu
         dy = uy - wy * dmu
@@ -241,7 +251,7 @@ def midway_solve(Oi, Ri, semi_i, n1i, n2i, oct_i, Oj, Rj, semi_j, n1j, n2j, oct_
         # near 1e-11 while the step is at machine precision; that point is converged.
         if step <= STALL_STEP and math.sqrt(r1x * r1x + r1y * r1y + r1z * r1z) <= \
                 STALL_RESIDUAL * gnorm and abs(r2) <= STALL_RESIDUAL * qi:
-            return CONVERGED, X, mu, math.sqrt(qi), it
+            return CONVERGED, X, mu, math.sqrt(qi), it, (ix, iy, iz), math.sqrt(qj)
         # Keep mu positive and the step bounded, then backtrack on |residual|^2.
         alpha = 1.0
         if mu + dmu < 0.1 * mu:
@@ -262,7 +272,7 @@ def midway_solve(Oi, Ri, semi_i, n1i, n2i, oct_i, Oj, Rj, semi_j, n1j, n2j, oct_
             alpha *= 0.5
         X = Xn
         mu = mun
-    return MAX_ITER, X, mu, math.sqrt(abs(qi)), max_iter
+    return MAX_ITER, X, mu, math.sqrt(abs(qi)), max_iter, (ix, iy, iz), math.sqrt(abs(qj))
 
 
 @jit
@@ -424,8 +434,9 @@ def surface_along(X, nx, ny, nz, O, R, semi, n1, n2, oct_code, tol, max_iter):
 
 
 @jit
-def finish_contact(X, Oi, Ri, semi_i, n1i, n2i, Oj, Rj, semi_j, n1j, n2j):
-    """Normal and overlap from a midway point X.
+def overlap_at(X, G, gi, gj, Oi, Ri, semi_i, n1i, n2i, Oj, Rj, semi_j, n1j, n2j):
+    """Normal and overlap at a midway point X, from a vector G along grad g_i(X) and the gauges
+    gi = g_i(X), gj = g_j(X) (the last evaluation of ``midway_solve``, or ``finish_contact``'s).
 
     The normal is the paper's n = grad g_i(X) / |grad g_i(X)|, from body i to body j. The overlap
     is measured between the two surface points that are deepest along n, the support points
@@ -442,19 +453,17 @@ def finish_contact(X, Oi, Ri, semi_i, n1i, n2i, Oj, Rj, semi_j, n1j, n2j):
     h_i(n) = n . (X - O_i) / g_i(X). At the midway point grad g_j(X) is opposite to n, so
     O_j + (X - O_j) / g_j(X) is x_j(-n) to the solve's tolerance: a point of body j, whose
     height along -n is below h_j(-n) by the square of the residual's angle (1e-16 at the default
-    tolerance). Two gauge evaluations instead of the two support points' powers (4 to 6 ``pow``
-    each for n != 2). Where a gauge is 0 (X at an origin: bodies inside each other) the support
-    points are computed (``support_gap``).
+    tolerance). No powers at all, where the support points take 4 to 6 ``pow`` each for n != 2.
+    Where a gauge is 0 (X at an origin: bodies inside each other) the support points are
+    computed (``support_gap``).
     Returns (ok, overlap, nx, ny, nz).
     """
-    gi, gx, gy, gz = gauge_grad_world(X, Oi, Ri, semi_i, n1i, n2i, -1)
-    norm = math.sqrt(gx * gx + gy * gy + gz * gz)
+    norm = math.sqrt(G[0] * G[0] + G[1] * G[1] + G[2] * G[2])
     if not (norm > 0.0 and finite(norm)):
         return False, 0.0, 0.0, 0.0, 0.0
-    nx = gx / norm
-    ny = gy / norm
-    nz = gz / norm
-    gj = gauge_world(X, Oj, Rj, semi_j, n1j, n2j, -1)
+    nx = G[0] / norm
+    ny = G[1] / norm
+    nz = G[2] / norm
     if gi > 0.0 and gj > 0.0:
         hi = (nx * (X[0] - Oi[0]) + ny * (X[1] - Oi[1]) + nz * (X[2] - Oi[2])) / gi
         hj = -(nx * (X[0] - Oj[0]) + ny * (X[1] - Oj[1]) + nz * (X[2] - Oj[2])) / gj
@@ -462,6 +471,16 @@ def finish_contact(X, Oi, Ri, semi_i, n1i, n2i, Oj, Rj, semi_j, n1j, n2j):
     else:
         overlap = -support_gap(nx, ny, nz, Oi, Ri, semi_i, n1i, n2i, Oj, Rj, semi_j, n1j, n2j)
     return finite(overlap), overlap, nx, ny, nz
+
+
+@jit
+def finish_contact(X, Oi, Ri, semi_i, n1i, n2i, Oj, Rj, semi_j, n1j, n2j):
+    """Normal and overlap from a midway point X that came with no evaluation (the dual solve's):
+    ``overlap_at`` after the two piecewise gauges at X. Returns (ok, overlap, nx, ny, nz)."""
+    gi, gx, gy, gz = gauge_grad_world(X, Oi, Ri, semi_i, n1i, n2i, -1)
+    gj = gauge_world(X, Oj, Rj, semi_j, n1j, n2j, -1)
+    return overlap_at(X, (gx, gy, gz), gi, gj, Oi, Ri, semi_i, n1i, n2i, Oj, Rj, semi_j, n1j,
+                      n2j)
 
 
 @jit
@@ -525,17 +544,20 @@ def contact_sq(Oi, Ri, semi_i, n1i, n2i, Oj, Rj, semi_j, n1j, n2j, warm, Xw, muw
     X = Oi
     mu = -1.0
     t = 2.0
+    G = (0.0, 0.0, 0.0)
+    tj = 2.0
     if warm:
-        status, X, mu, t, it = midway_solve(Oi, Ri, semi_i, n1i, n2i, 0, Oj, Rj, semi_j, n1j,
-                                            n2j, 0, Xw, muw, tol, max_iter)
+        status, X, mu, t, it, G, tj = midway_solve(Oi, Ri, semi_i, n1i, n2i, 0, Oj, Rj, semi_j,
+                                                   n1j, n2j, 0, Xw, muw, tol, max_iter)
         iters += it
     seg = X  # the segment point is only needed (and computed) when the warm start fails
     if status != CONVERGED:
         seg = segment_guess(Oi, Ri, semi_i, n1i, n2i, Oj, Rj, semi_j, n1j, n2j)
-        status, X, mu, t, it = midway_solve(Oi, Ri, semi_i, n1i, n2i, 0, Oj, Rj, semi_j, n1j,
-                                            n2j, 0, seg, -1.0, tol, max_iter)
+        status, X, mu, t, it, G, tj = midway_solve(Oi, Ri, semi_i, n1i, n2i, 0, Oj, Rj, semi_j,
+                                                   n1j, n2j, 0, seg, -1.0, tol, max_iter)
         iters += it
-    if status != CONVERGED:
+    solved = status == CONVERGED  # X, G, t, tj from midway_solve
+    if not solved:
         sep, X, mu, t, it, gap = rescue(X, mu, Oi, Ri, semi_i, n1i, n2i, 0, Oj, Rj, semi_j,
                                          n1j, n2j, 0, seg, tol, max_iter)
         iters += it
@@ -548,8 +570,12 @@ def contact_sq(Oi, Ri, semi_i, n1i, n2i, Oj, Rj, semi_j, n1j, n2j, warm, Xw, muw
         gap = separation_at(X, Oi, Ri, semi_i, n1i, n2i, Oj, Rj, semi_j, n1j, n2j) \
             if status == CONVERGED else 0.0
         return status, False, 0.0, 0.0, 0.0, 0.0, X, mu, iters, gap
-    ok, overlap, nx, ny, nz = finish_contact(X, Oi, Ri, semi_i, n1i, n2i, Oj, Rj, semi_j, n1j,
-                                             n2j)
+    if solved:
+        ok, overlap, nx, ny, nz = overlap_at(X, G, t, tj, Oi, Ri, semi_i, n1i, n2i, Oj, Rj,
+                                             semi_j, n1j, n2j)
+    else:
+        ok, overlap, nx, ny, nz = finish_contact(X, Oi, Ri, semi_i, n1i, n2i, Oj, Rj, semi_j,
+                                                 n1j, n2j)
     if not ok:
         return MAX_ITER, False, 0.0, 0.0, 0.0, 0.0, X, mu, iters, 0.0
     return status, True, overlap, nx, ny, nz, X, mu, iters, 0.0

@@ -199,6 +199,49 @@ def test_warm_start_gives_the_cold_answer_and_no_failures(name, si, sj):
     assert np.all(cold["status"] != ST_CONVERGED + 1)
 
 
+@pytest.mark.parametrize("name,si,sj", CASES, ids=[c[0] for c in CASES])
+def test_overlap_is_the_support_point_overlap_at_the_default_tolerance(name, si, sj):
+    """The kernels take the support points from the midway point by homogeneity (geom_sq
+    ``overlap_at``); at the default tolerance (1e-8), cold and warm, the overlap is that of the
+    support points of the reference (h_i(n) + h_j(-n) - n . (O_j - O_i), tests/reference) at
+    the kernel's normal, to 1e-11 of d_eq (the square of the residual; 2e-12 seen)."""
+    from tests.reference.contact_ref import support_value
+    rng = make_rng("support overlap", name)
+    n = 200
+    origins, rots, pairs = [], [], []
+    for k in range(n):
+        bi, bj, _, _ = pose_at_depth(rng, (tuple(si.semi_axes), si.n1, si.n2),
+                                     (tuple(sj.semi_axes), sj.n1, sj.n2),
+                                     rng.uniform(0.0005, 0.05) * D)
+        origins += [bi[0], bj[0]]
+        rots += [bi[1], bj[1]]
+        pairs.append((2 * k, 2 * k + 1))
+    shapes = [si, sj] * n
+    kernel = geom_polysq_polysq if max(si.shape_class, sj.shape_class) == 3 else geom_sq_sq
+    cold = run_kernel(kernel, shapes, origins, rots, pairs, tol=1e-8)
+    # Each body moved by 1e-5 of its size and turned by 1e-5 rad: a warm step.
+    moved_o = [o + rng.normal(size=3) * 1e-5 * D for o in origins]
+    moved_r = []
+    for R in rots:
+        w = rng.normal(size=3) * 1e-5
+        W = np.array([[0, -w[2], w[1]], [w[2], 0, -w[0]], [-w[1], w[0], 0]])
+        U, _, Vt = np.linalg.svd(np.asarray(R).reshape(3, 3) @ (np.eye(3) + W))
+        moved_r.append(U @ Vt)
+    warm = run_kernel(kernel, shapes, moved_o, moved_r, pairs, hist=cold["hist"].copy(),
+                      tol=1e-8)
+    for out, os_, rs in ((cold, origins, rots), (warm, moved_o, moved_r)):
+        assert out["failures"] == 0
+        t = out["touch"]
+        assert t.sum() >= 4
+        for k in np.flatnonzero(t):
+            nrm = out["normal"][k][None, :]
+            Ri = np.asarray(rs[2 * k]).reshape(3, 3)
+            Rj = np.asarray(rs[2 * k + 1]).reshape(3, 3)
+            ref = (support_value(nrm, os_[2 * k], Ri, si.semi_axes, si.n1, si.n2)[0]
+                   + support_value(-nrm, os_[2 * k + 1], Rj, sj.semi_axes, sj.n1, sj.n2)[0])
+            assert out["overlap"][k] == pytest.approx(ref, rel=0, abs=1e-11 * D)
+
+
 def test_body_box_certificate_agrees_with_sampled_boxes():
     """bodies_separated says "disjoint" exactly when one of the 15 SAT axes, tested by brute
     force on the eight corners of each whole-body box, separates them."""
