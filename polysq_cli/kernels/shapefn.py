@@ -141,6 +141,43 @@ def sq_gauge_hess(x, y, z, a, b, c, n1, n2):
 
 
 @jit
+def sq_q_grad(x, y, z, a, b, c, n1, n2):
+    """q = g^2 and its gradient in the local frame: (q, qx, qy, qz), gradient in 1/m.
+
+    q has the level sets of g and is what the midway solve works with (geom_sq). For
+    n1 = n2 = 2 it is the quadratic form (x/a)^2 + (y/b)^2 + (z/c)^2, with no root and no
+    division by g.
+    """
+    if n1 == 2.0 and n2 == 2.0:
+        ia = 1.0 / (a * a)
+        ib = 1.0 / (b * b)
+        ic = 1.0 / (c * c)
+        return (x * x * ia + y * y * ib + z * z * ic, 2.0 * x * ia, 2.0 * y * ib,
+                2.0 * z * ic)
+    g, gx, gy, gz = sq_gauge_grad(x, y, z, a, b, c, n1, n2)
+    t = 2.0 * g
+    return g * g, t * gx, t * gy, t * gz
+
+
+@jit
+def sq_q_hess(x, y, z, a, b, c, n1, n2):
+    """q = g^2 with its gradient and Hessian in the local frame: (q, qx, qy, qz, hxx, hyy, hzz,
+    hxy, hxz, hyz), hess q = 2 g hess g + 2 grad g grad g^T. For n1 = n2 = 2 the Hessian is the
+    constant diag(2/a^2, 2/b^2, 2/c^2) (``sq_q_grad``)."""
+    if n1 == 2.0 and n2 == 2.0:
+        ia = 2.0 / (a * a)
+        ib = 2.0 / (b * b)
+        ic = 2.0 / (c * c)
+        return (0.5 * (x * x * ia + y * y * ib + z * z * ic), x * ia, y * ib, z * ic, ia, ib,
+                ic, 0.0, 0.0, 0.0)
+    g, gx, gy, gz, hxx, hyy, hzz, hxy, hxz, hyz = sq_gauge_hess(x, y, z, a, b, c, n1, n2)
+    t = 2.0 * g
+    return (g * g, t * gx, t * gy, t * gz,
+            t * hxx + 2.0 * gx * gx, t * hyy + 2.0 * gy * gy, t * hzz + 2.0 * gz * gz,
+            t * hxy + 2.0 * gx * gy, t * hxz + 2.0 * gx * gz, t * hyz + 2.0 * gy * gz)
+
+
+@jit
 def polysq_gauge_grad(x, y, z, semi, n1, n2):
     """Piecewise gauge and gradient of a poly-superquadric at a local point."""
     a, b, c = octant_axes(x, y, z, semi)

@@ -3,7 +3,8 @@
 import numpy as np
 import pytest
 
-from polysq_cli.kernels.shapefn import polysq_support, sq_gauge, sq_gauge_grad, sq_gauge_hess
+from polysq_cli.kernels.shapefn import (polysq_support, sq_gauge, sq_gauge_grad, sq_gauge_hess,
+                                        sq_q_grad, sq_q_hess)
 from tests.reference.contact_ref import support_local
 
 rng = np.random.default_rng(11)
@@ -43,6 +44,34 @@ def test_gradient_and_hessian_match_finite_differences(n1, n2):
             assert fd == pytest.approx(grad[k], abs=1e-7 * np.linalg.norm(grad))
             gp = np.array(sq_gauge_grad(*(p + e), a, b, c, n1, n2)[1:])
             gm = np.array(sq_gauge_grad(*(p - e), a, b, c, n1, n2)[1:])
+            assert np.allclose((gp - gm) / (2 * h), H[k], atol=1e-6 * scale * np.linalg.norm(grad))
+
+
+@pytest.mark.parametrize("n1,n2", [(2, 2), (2, 6), (6, 2), (4, 4), (10, 10), (3.5, 7)])
+def test_squared_gauge_derivatives_match_finite_differences(n1, n2):
+    """q = g^2 (the midway solve's function; n = 2 its own quadratic-form branch): value from
+    the gauge, gradient by central differences of q, Hessian by central differences of the
+    gradient, and the two q kernels agree."""
+    a, b, c = 1.3, 0.7, 1.9
+    h = 1e-6
+    for _ in range(40):
+        p = rng.normal(size=3)
+        r = sq_q_hess(*p, a, b, c, n1, n2)
+        q, grad = r[0], np.array(r[1:4])
+        H = np.array([[r[4], r[7], r[8]], [r[7], r[5], r[9]], [r[8], r[9], r[6]]])
+        assert q == pytest.approx(sq_gauge(*p, a, b, c, n1, n2) ** 2, rel=1e-14)
+        rq = sq_q_grad(*p, a, b, c, n1, n2)
+        assert rq[0] == pytest.approx(q, rel=1e-14)
+        assert np.allclose(rq[1:], grad, rtol=1e-13, atol=0)
+        scale = np.linalg.norm(grad) / np.sqrt(q)
+        for k in range(3):
+            e = np.zeros(3)
+            e[k] = h
+            fd = (sq_gauge(*(p + e), a, b, c, n1, n2) ** 2
+                  - sq_gauge(*(p - e), a, b, c, n1, n2) ** 2) / (2 * h)
+            assert fd == pytest.approx(grad[k], abs=1e-7 * np.linalg.norm(grad))
+            gp = np.array(sq_q_grad(*(p + e), a, b, c, n1, n2)[1:])
+            gm = np.array(sq_q_grad(*(p - e), a, b, c, n1, n2)[1:])
             assert np.allclose((gp - gm) / (2 * h), H[k], atol=1e-6 * scale * np.linalg.norm(grad))
 
 
