@@ -27,8 +27,8 @@ from polysq_cli.kernels._jit import jit
 from polysq_cli.kernels.finite import finite
 from polysq_cli.kernels.obb import bodies_separated
 from polysq_cli.kernels.quat import rot_apply, rot_apply_t
-from polysq_cli.kernels.shapefn import (polysq_support, sq_gauge, sq_gauge_grad, sq_q_grad,
-                                        sq_q_hess)
+from polysq_cli.kernels.shapefn import (ellipsoid_q_hess, polysq_support, sq_gauge,
+                                        sq_gauge_grad, sq_gauge_hess, sq_q_grad)
 
 # A Newton step this small (normalised units) with a residual below STALL_RESIDUAL has reached
 # the round-off floor.
@@ -93,15 +93,18 @@ def gauge_grad_world(X, O, R, semi, n1, n2, oct_code):
 @jit
 def _q_world(X, O, R, semi, n1, n2, oct_code):
     """q = g^2 with its world gradient and Hessian (xx, yy, zz, xy, xz, yz) at the world point
-    X (``shapefn.sq_q_hess``). The square has the same level sets as g but is strictly convex
-    along rays (the Hessian of g is singular radially), and is exactly quadratic for
-    ellipsoids, where Newton then needs one step for given mu."""
+    X. The square has the same level sets as g but is strictly convex along rays (the Hessian
+    of g is singular radially), and is exactly quadratic for ellipsoids, where Newton then
+    needs one step for given mu. (Other pieces: hess q = 2 g hess g + 2 grad g grad g^T, the
+    products taken in the world frame, which measured a few per cent faster on cube-like
+    beds than in the local one.)"""
     x, y, z = rot_apply_t(R, X[0] - O[0], X[1] - O[1], X[2] - O[2])
     a, b, c = piece_axes(x, y, z, semi, oct_code)
-    q, lx, ly, lz, hxx, hyy, hzz, hxy, hxz, hyz = sq_q_hess(x, y, z, a, b, c, n1, n2)
-    gx, gy, gz = rot_apply(R, lx, ly, lz)
     if n1 == 2.0 and n2 == 2.0:
-        # Diagonal H (sq_q_hess): H_w = sum_k H_kk r_k r_k^T over the columns r_k of R.
+        # q is the quadratic form (no root; shapefn.ellipsoid_q_hess), H diagonal:
+        # H_w = sum_k H_kk r_k r_k^T over the columns r_k of R.
+        q, lx, ly, lz, hxx, hyy, hzz = ellipsoid_q_hess(x, y, z, a, b, c)
+        gx, gy, gz = rot_apply(R, lx, ly, lz)
         r0 = R[0] * hxx
         r1 = R[1] * hyy
         r2 = R[2] * hzz
@@ -113,6 +116,8 @@ def _q_world(X, O, R, semi, n1, n2, oct_code):
                 R[6] * R[6] * hxx + R[7] * R[7] * hyy + R[8] * R[8] * hzz,
                 r0 * R[3] + r1 * R[4] + r2 * R[5], r0 * R[6] + r1 * R[7] + r2 * R[8],
                 r3 * R[6] + r4 * R[7] + r5 * R[8])
+    g, lx, ly, lz, hxx, hyy, hzz, hxy, hxz, hyz = sq_gauge_hess(x, y, z, a, b, c, n1, n2)
+    gx, gy, gz = rot_apply(R, lx, ly, lz)
     # H_w = R H R^T, with M = R H first.
     m00 = R[0] * hxx + R[1] * hxy + R[2] * hxz
     m01 = R[0] * hxy + R[1] * hyy + R[2] * hyz
@@ -123,10 +128,16 @@ def _q_world(X, O, R, semi, n1, n2, oct_code):
     m20 = R[6] * hxx + R[7] * hxy + R[8] * hxz
     m21 = R[6] * hxy + R[7] * hyy + R[8] * hyz
     m22 = R[6] * hxz + R[7] * hyz + R[8] * hzz
-    return (q, gx, gy, gz, m00 * R[0] + m01 * R[1] + m02 * R[2],
-            m10 * R[3] + m11 * R[4] + m12 * R[5], m20 * R[6] + m21 * R[7] + m22 * R[8],
-            m00 * R[3] + m01 * R[4] + m02 * R[5], m00 * R[6] + m01 * R[7] + m02 * R[8],
-            m10 * R[6] + m11 * R[7] + m12 * R[8])
+    t = 2.0 * g
+    wxx = m00 * R[0] + m01 * R[1] + m02 * R[2]
+    wyy = m10 * R[3] + m11 * R[4] + m12 * R[5]
+    wzz = m20 * R[6] + m21 * R[7] + m22 * R[8]
+    wxy = m00 * R[3] + m01 * R[4] + m02 * R[5]
+    wxz = m00 * R[6] + m01 * R[7] + m02 * R[8]
+    wyz = m10 * R[6] + m11 * R[7] + m12 * R[8]
+    return (g * g, t * gx, t * gy, t * gz,
+            t * wxx + 2.0 * gx * gx, t * wyy + 2.0 * gy * gy, t * wzz + 2.0 * gz * gz,
+            t * wxy + 2.0 * gx * gy, t * wxz + 2.0 * gx * gz, t * wyz + 2.0 * gy * gz)
 
 
 @jit
@@ -159,30 +170,23 @@ def _q_grad_world(X, O, R, semi, n1, n2, oct_code):
 
 
 @jit
-def _along(q, gx, gy, gz, hxx, hyy, hzz, hxy, hxz, hyz, dx, dy, dz):
-    """(q, grad q, grad q . d, d . H d, H d) at a point, for ``_q_grad_step`` along d."""
-    hx = hxx * dx + hxy * dy + hxz * dz
-    hy = hxy * dx + hyy * dy + hyz * dz
-    hz = hxz * dx + hyz * dy + hzz * dz
-    return (q, gx, gy, gz, gx * dx + gy * dy + gz * dz, hx * dx + hy * dy + hz * dz, hx, hy,
-            hz)
-
-
-@jit
-def _q_grad_step(quadratic, Xn, alpha, base, O, R, semi, n1, n2, oct_code):
-    """q and its world gradient at Xn = X + alpha d. A quadratic piece (an ellipsoid's, or one
-    octant of a poly-ellipsoid) is its own second-order Taylor expansion, so they follow exactly
-    from ``base`` = ``_along`` at X, without an evaluation; any other piece is evaluated.
+def _quadratic_step(at, d, alpha):
+    """q and its world gradient at X + alpha d on a quadratic piece (an ellipsoid's, or one
+    octant of a poly-ellipsoid), from ``at`` = (q, grad q, Hessian) at X as ``_q_world`` gives
+    them: the piece is its own second-order Taylor expansion, so this is exact, without an
+    evaluation.
 
     Round-off: q + alpha grad q . d + alpha^2 d . H d / 2 loses the digits of its largest term,
     which for a large step on a strongly curved piece (the hemisphere's 1/600 sliver, H up to
-    4e5) is 1e5 times q; ``midway_solve`` therefore takes one Taylor step from evaluated values
+    4e5) is 1e5 times q; ``midway_solve`` therefore takes one such step from evaluated values
     at a time, never a chain of them. From a warm start (a step of 1e-6) the loss is nil."""
-    if quadratic:
-        q, gx, gy, gz, slope, curv, hx, hy, hz = base
-        return (q + alpha * (slope + 0.5 * alpha * curv), gx + alpha * hx, gy + alpha * hy,
-                gz + alpha * hz)
-    return _q_grad_world(Xn, O, R, semi, n1, n2, oct_code)
+    q, gx, gy, gz, hxx, hyy, hzz, hxy, hxz, hyz = at
+    hx = alpha * (hxx * d[0] + hxy * d[1] + hxz * d[2])
+    hy = alpha * (hxy * d[0] + hyy * d[1] + hyz * d[2])
+    hz = alpha * (hxz * d[0] + hyz * d[1] + hzz * d[2])
+    # q(X + a d) = q + a (grad q + a H d / 2) . d
+    step = alpha * ((gx + 0.5 * hx) * d[0] + (gy + 0.5 * hy) * d[1] + (gz + 0.5 * hz) * d[2])
+    return q + step, gx + hx, gy + hy, gz + hz
 
 
 @jit
@@ -217,7 +221,7 @@ def midway_solve(Oi, Ri, semi_i, n1i, n2i, oct_i, Oj, Rj, semi_j, n1j, n2j, oct_
     before any Hessian: the last iteration's line search gives the residual that ends the solve.
     A quadratic piece (n1 = n2 = 2 with a fixed octant: ellipsoids, and the octants of
     poly-ellipsoids such as the pebble) is not evaluated in the line search at all
-    (``_q_grad_step``), so a warm contact evaluates each body once.
+    (``_quadratic_step``), so a warm contact evaluates each body once.
     """
     X = X0
     mu = mu0
@@ -297,15 +301,20 @@ def midway_solve(Oi, Ri, semi_i, n1i, n2i, oct_i, Oj, Rj, semi_j, n1j, n2j, oct_
             alpha = 0.9 * mu / (-dmu)
         if alpha * step > 0.25:
             alpha = 0.25 / step
-        base_i = _along(qi, ix, iy, iz, ixx, iyy, izz, ixy, ixz, iyz, dx, dy, dz)
-        base_j = _along(qj, jx, jy, jz, jxx, jyy, jzz, jxy, jxz, jyz, dx, dy, dz)
+        d = (dx, dy, dz)
+        at_i = (qi, ix, iy, iz, ixx, iyy, izz, ixy, ixz, iyz)
+        at_j = (qj, jx, jy, jz, jxx, jyy, jzz, jxy, jxz, jyz)
         for _ in range(30):
             Xn = (X[0] + alpha * dx, X[1] + alpha * dy, X[2] + alpha * dz)
             mun = mu + alpha * dmu
-            qi, ix, iy, iz = _q_grad_step(quad_i, Xn, alpha, base_i, Oi, Ri, semi_i, n1i, n2i,
-                                          oct_i)
-            qj, jx, jy, jz = _q_grad_step(quad_j, Xn, alpha, base_j, Oj, Rj, semi_j, n1j, n2j,
-                                          oct_j)
+            if quad_i:
+                qi, ix, iy, iz = _quadratic_step(at_i, d, alpha)
+            else:
+                qi, ix, iy, iz = _q_grad_world(Xn, Oi, Ri, semi_i, n1i, n2i, oct_i)
+            if quad_j:
+                qj, jx, jy, jz = _quadratic_step(at_j, d, alpha)
+            else:
+                qj, jx, jy, jz = _q_grad_world(Xn, Oj, Rj, semi_j, n1j, n2j, oct_j)
             ex = ix + mun * jx
             ey = iy + mun * jy
             ez = iz + mun * jz

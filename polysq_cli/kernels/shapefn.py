@@ -160,21 +160,14 @@ def sq_q_grad(x, y, z, a, b, c, n1, n2):
 
 
 @jit
-def sq_q_hess(x, y, z, a, b, c, n1, n2):
-    """q = g^2 with its gradient and Hessian in the local frame: (q, qx, qy, qz, hxx, hyy, hzz,
-    hxy, hxz, hyz), hess q = 2 g hess g + 2 grad g grad g^T. For n1 = n2 = 2 the Hessian is the
-    constant diag(2/a^2, 2/b^2, 2/c^2) (``sq_q_grad``)."""
-    if n1 == 2.0 and n2 == 2.0:
-        ia = 2.0 / (a * a)
-        ib = 2.0 / (b * b)
-        ic = 2.0 / (c * c)
-        return (0.5 * (x * x * ia + y * y * ib + z * z * ic), x * ia, y * ib, z * ic, ia, ib,
-                ic, 0.0, 0.0, 0.0)
-    g, gx, gy, gz, hxx, hyy, hzz, hxy, hxz, hyz = sq_gauge_hess(x, y, z, a, b, c, n1, n2)
-    t = 2.0 * g
-    return (g * g, t * gx, t * gy, t * gz,
-            t * hxx + 2.0 * gx * gx, t * hyy + 2.0 * gy * gy, t * hzz + 2.0 * gz * gz,
-            t * hxy + 2.0 * gx * gy, t * hxz + 2.0 * gx * gz, t * hyz + 2.0 * gy * gz)
+def ellipsoid_q_hess(x, y, z, a, b, c):
+    """q = g^2 of an ellipsoid piece (n1 = n2 = 2) with its gradient and its constant, diagonal
+    Hessian in the local frame: (q, qx, qy, qz, hxx, hyy, hzz) = ((x/a)^2 + (y/b)^2 + (z/c)^2,
+    2 x / a^2, ..., 2 / a^2, 2 / b^2, 2 / c^2)."""
+    ia = 2.0 / (a * a)
+    ib = 2.0 / (b * b)
+    ic = 2.0 / (c * c)
+    return (0.5 * (x * x * ia + y * y * ib + z * z * ic), x * ia, y * ib, z * ic, ia, ib, ic)
 
 
 @jit

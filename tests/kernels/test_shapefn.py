@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from polysq_cli.kernels.shapefn import (polysq_support, sq_gauge, sq_gauge_grad, sq_gauge_hess,
-                                        sq_q_grad, sq_q_hess)
+from polysq_cli.kernels.shapefn import (ellipsoid_q_hess, polysq_support, sq_gauge,
+                                        sq_gauge_grad, sq_gauge_hess, sq_q_grad)
 from tests.reference.contact_ref import support_local
 
 rng = np.random.default_rng(11)
@@ -48,31 +48,39 @@ def test_gradient_and_hessian_match_finite_differences(n1, n2):
 
 
 @pytest.mark.parametrize("n1,n2", [(2, 2), (2, 6), (6, 2), (4, 4), (10, 10), (3.5, 7)])
-def test_squared_gauge_derivatives_match_finite_differences(n1, n2):
-    """q = g^2 (the midway solve's function; n = 2 its own quadratic-form branch): value from
-    the gauge, gradient by central differences of q, Hessian by central differences of the
-    gradient, and the two q kernels agree."""
+def test_squared_gauge_gradient_matches_finite_differences(n1, n2):
+    """q = g^2, the midway solve's function (n = 2: its own quadratic-form branch): the value
+    is the gauge squared and the gradient the central differences of q."""
     a, b, c = 1.3, 0.7, 1.9
     h = 1e-6
     for _ in range(40):
         p = rng.normal(size=3)
-        r = sq_q_hess(*p, a, b, c, n1, n2)
+        r = sq_q_grad(*p, a, b, c, n1, n2)
         q, grad = r[0], np.array(r[1:4])
-        H = np.array([[r[4], r[7], r[8]], [r[7], r[5], r[9]], [r[8], r[9], r[6]]])
         assert q == pytest.approx(sq_gauge(*p, a, b, c, n1, n2) ** 2, rel=1e-14)
-        rq = sq_q_grad(*p, a, b, c, n1, n2)
-        assert rq[0] == pytest.approx(q, rel=1e-14)
-        assert np.allclose(rq[1:], grad, rtol=1e-13, atol=0)
-        scale = np.linalg.norm(grad) / np.sqrt(q)
         for k in range(3):
             e = np.zeros(3)
             e[k] = h
             fd = (sq_gauge(*(p + e), a, b, c, n1, n2) ** 2
                   - sq_gauge(*(p - e), a, b, c, n1, n2) ** 2) / (2 * h)
             assert fd == pytest.approx(grad[k], abs=1e-7 * np.linalg.norm(grad))
-            gp = np.array(sq_q_grad(*(p + e), a, b, c, n1, n2)[1:])
-            gm = np.array(sq_q_grad(*(p - e), a, b, c, n1, n2)[1:])
-            assert np.allclose((gp - gm) / (2 * h), H[k], atol=1e-6 * scale * np.linalg.norm(grad))
+
+
+def test_ellipsoid_q_hessian_against_the_gauge_hessian():
+    """The ellipsoid piece's q, gradient and constant Hessian against q = g^2 from the gauge's
+    own derivatives: grad q = 2 g grad g, hess q = 2 g hess g + 2 grad g grad g^T."""
+    a, b, c = 1.3, 0.7, 1.9
+    for _ in range(40):
+        p = rng.normal(size=3)
+        q, qx, qy, qz, hxx, hyy, hzz = ellipsoid_q_hess(*p, a, b, c)
+        r = sq_gauge_hess(*p, a, b, c, 2.0, 2.0)
+        g, gg = r[0], np.array(r[1:4])
+        Hg = np.array([[r[4], r[7], r[8]], [r[7], r[5], r[9]], [r[8], r[9], r[6]]])
+        assert q == pytest.approx(g * g, rel=1e-14)
+        assert np.allclose((qx, qy, qz), 2 * g * gg, rtol=1e-13, atol=0)
+        Hq = 2 * g * Hg + 2 * np.outer(gg, gg)
+        assert np.allclose(np.diag((hxx, hyy, hzz)), Hq, rtol=1e-12, atol=1e-12 * abs(Hq).max())
+        assert np.allclose((hxx, hyy, hzz), (2 / a**2, 2 / b**2, 2 / c**2), rtol=1e-15)
 
 
 def test_gauge_is_degree_one_homogeneous_and_one_on_the_surface():
