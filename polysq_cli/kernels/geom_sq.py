@@ -190,6 +190,17 @@ def _quadratic_step(at, d, alpha):
 
 
 @jit
+def _descends(ix, iy, iz, jx, jy, jz, qi, qj, mu, alpha, phi):
+    """Armijo test of the line search: |residual|^2 at the trial point (gradients, q values and
+    multiplier there) below (1 - 1e-4 alpha) phi, phi that of the start."""
+    ex = ix + mu * jx
+    ey = iy + mu * jy
+    ez = iz + mu * jz
+    e2 = qi - qj
+    return ex * ex + ey * ey + ez * ez + e2 * e2 <= (1.0 - 1e-4 * alpha) * phi
+
+
+@jit
 def midway_solve(Oi, Ri, semi_i, n1i, n2i, oct_i, Oj, Rj, semi_j, n1j, n2j, oct_j,
                  X0, mu0, tol, max_iter):
     """Newton solve of the midway-point system from the guess (X0, mu0).
@@ -219,8 +230,8 @@ def midway_solve(Oi, Ri, semi_i, n1i, n2i, oct_i, Oj, Rj, semi_j, n1j, n2j, oct_
     about 1e-6 of their size per step), so testing it first would cost two gradients that the
     Hessians then repeat. Later iterations test the residual from the line search's gradients
     before any Hessian: the last iteration's line search gives the residual that ends the solve.
-    A quadratic piece (n1 = n2 = 2 with a fixed octant: ellipsoids, and the octants of
-    poly-ellipsoids such as the pebble) is not evaluated in the line search at all
+    Two quadratic pieces (n1 = n2 = 2 with a fixed octant: ellipsoids, and the octants of
+    poly-ellipsoids such as the pebble) are not evaluated in the line search at all
     (``_quadratic_step``), so a warm contact evaluates each body once.
     """
     X = X0
@@ -228,9 +239,11 @@ def midway_solve(Oi, Ri, semi_i, n1i, n2i, oct_i, Oj, Rj, semi_j, n1j, n2j, oct_
     qi, ix, iy, iz, ixx, iyy, izz, ixy, ixz, iyz = _q_world(X, Oi, Ri, semi_i, n1i, n2i, oct_i)
     qj, jx, jy, jz, jxx, jyy, jzz, jxy, jxz, jyz = _q_world(X, Oj, Rj, semi_j, n1j, n2j, oct_j)
     fresh = True  # the Hessians are those of X
-    # A quadratic piece (n1 = n2 = 2, one octant): constant Hessian, exact Taylor steps.
-    quad_i = n1i == 2.0 and n2i == 2.0 and oct_i >= 0
-    quad_j = n1j == 2.0 and n2j == 2.0 and oct_j >= 0
+    # Two quadratic pieces (n1 = n2 = 2, one octant each): exact Taylor steps. The test is
+    # taken once, for a loop of each kind: a test per piece inside the line search made the
+    # cube-like bed's solves 5 % slower.
+    quadratic = (n1i == 2.0 and n2i == 2.0 and oct_i >= 0 and n1j == 2.0 and n2j == 2.0
+                 and oct_j >= 0)
     if not mu > 0.0:
         nj = math.sqrt(jx * jx + jy * jy + jz * jz)
         ni = math.sqrt(ix * ix + iy * iy + iz * iz)
@@ -301,27 +314,27 @@ def midway_solve(Oi, Ri, semi_i, n1i, n2i, oct_i, Oj, Rj, semi_j, n1j, n2j, oct_
             alpha = 0.9 * mu / (-dmu)
         if alpha * step > 0.25:
             alpha = 0.25 / step
-        d = (dx, dy, dz)
-        at_i = (qi, ix, iy, iz, ixx, iyy, izz, ixy, ixz, iyz)
-        at_j = (qj, jx, jy, jz, jxx, jyy, jzz, jxy, jxz, jyz)
-        for _ in range(30):
-            Xn = (X[0] + alpha * dx, X[1] + alpha * dy, X[2] + alpha * dz)
-            mun = mu + alpha * dmu
-            if quad_i:
+        if quadratic:
+            d = (dx, dy, dz)
+            at_i = (qi, ix, iy, iz, ixx, iyy, izz, ixy, ixz, iyz)
+            at_j = (qj, jx, jy, jz, jxx, jyy, jzz, jxy, jxz, jyz)
+            for _ in range(30):
+                Xn = (X[0] + alpha * dx, X[1] + alpha * dy, X[2] + alpha * dz)
+                mun = mu + alpha * dmu
                 qi, ix, iy, iz = _quadratic_step(at_i, d, alpha)
-            else:
-                qi, ix, iy, iz = _q_grad_world(Xn, Oi, Ri, semi_i, n1i, n2i, oct_i)
-            if quad_j:
                 qj, jx, jy, jz = _quadratic_step(at_j, d, alpha)
-            else:
+                if _descends(ix, iy, iz, jx, jy, jz, qi, qj, mun, alpha, phi):
+                    break
+                alpha *= 0.5
+        else:
+            for _ in range(30):
+                Xn = (X[0] + alpha * dx, X[1] + alpha * dy, X[2] + alpha * dz)
+                mun = mu + alpha * dmu
+                qi, ix, iy, iz = _q_grad_world(Xn, Oi, Ri, semi_i, n1i, n2i, oct_i)
                 qj, jx, jy, jz = _q_grad_world(Xn, Oj, Rj, semi_j, n1j, n2j, oct_j)
-            ex = ix + mun * jx
-            ey = iy + mun * jy
-            ez = iz + mun * jz
-            e2 = qi - qj
-            if ex * ex + ey * ey + ez * ez + e2 * e2 <= (1.0 - 1e-4 * alpha) * phi:
-                break
-            alpha *= 0.5
+                if _descends(ix, iy, iz, jx, jy, jz, qi, qj, mun, alpha, phi):
+                    break
+                alpha *= 0.5
         X = Xn
         mu = mun
     return MAX_ITER, X, mu, math.sqrt(abs(qi)), max_iter, (ix, iy, iz), math.sqrt(abs(qj))
