@@ -14,9 +14,9 @@ fallback; failures are reported, never hidden.
 import math
 
 from polysq_cli.kernels._jit import jit
-from polysq_cli.kernels.geom_sq import (CONVERGED, MAX_ITER, finish_contact, in_octant,
-                                        midway_solve, no_contact, octant_of, overlap_at, rescue,
-                                        segment_guess, separation_at)
+from polysq_cli.kernels.geom_sq import (CONVERGED, MAX_ITER, contact_at, in_octant, midway_solve,
+                                        no_contact, octant_of, rescue, segment_guess,
+                                        separation_at)
 from polysq_cli.kernels.obb import body_box, centre_in_a, obb_overlap, rel_rotation
 from polysq_cli.kernels.quat import rot_apply_t
 
@@ -181,12 +181,8 @@ def contact_polysq(Oi, Ri, semi_i, n1i, n2i, Oj, Rj, semi_j, n1j, n2j, warm, Xw,
     if t >= 1.0:
         gap = separation_at(X, Oi, Ri, semi_i, n1i, n2i, Oj, Rj, semi_j, n1j, n2j)
         return status, False, 0.0, 0.0, 0.0, 0.0, X, mu, found, iters, tried, gap
-    if solved:
-        ok, overlap, nx, ny, nz = overlap_at(X, G, t, tj, Oi, Ri, semi_i, n1i, n2i, Oj, Rj,
-                                             semi_j, n1j, n2j)
-    else:
-        ok, overlap, nx, ny, nz = finish_contact(X, Oi, Ri, semi_i, n1i, n2i, Oj, Rj, semi_j,
-                                                 n1j, n2j)
+    ok, overlap, nx, ny, nz = contact_at(solved, X, G, t, tj, Oi, Ri, semi_i, n1i, n2i, Oj, Rj,
+                                         semi_j, n1j, n2j)
     if not ok:
         return MAX_ITER, False, 0.0, 0.0, 0.0, 0.0, X, mu, found, iters, tried, 0.0
     return status, True, overlap, nx, ny, nz, X, mu, found, iters, tried, 0.0

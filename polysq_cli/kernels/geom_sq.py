@@ -549,6 +549,16 @@ def finish_contact(X, Oi, Ri, semi_i, n1i, n2i, Oj, Rj, semi_j, n1j, n2j):
 
 
 @jit
+def contact_at(solved, X, G, gi, gj, Oi, Ri, semi_i, n1i, n2i, Oj, Rj, semi_j, n1j, n2j):
+    """Normal and overlap of a touching pair at its midway point X: from the solve's last
+    evaluation (``overlap_at``: G, gi, gj) when ``solved`` by ``midway_solve``, else (the dual
+    solve's X, which came with none) by ``finish_contact``. Returns (ok, overlap, nx, ny, nz)."""
+    if solved:
+        return overlap_at(X, G, gi, gj, Oi, Ri, semi_i, n1i, n2i, Oj, Rj, semi_j, n1j, n2j)
+    return finish_contact(X, Oi, Ri, semi_i, n1i, n2i, Oj, Rj, semi_j, n1j, n2j)
+
+
+@jit
 def no_contact(Oi, Ri, semi_i, n1i, n2i, Oj, Rj, semi_j, n1j, n2j):
     """Exact certificates of no contact, cheapest first: the boxes of the whole bodies are
     disjoint (no transcendental functions), or the plane normal to the centre line separates the
@@ -635,12 +645,8 @@ def contact_sq(Oi, Ri, semi_i, n1i, n2i, Oj, Rj, semi_j, n1j, n2j, warm, Xw, muw
         gap = separation_at(X, Oi, Ri, semi_i, n1i, n2i, Oj, Rj, semi_j, n1j, n2j) \
             if status == CONVERGED else 0.0
         return status, False, 0.0, 0.0, 0.0, 0.0, X, mu, iters, gap
-    if solved:
-        ok, overlap, nx, ny, nz = overlap_at(X, G, t, tj, Oi, Ri, semi_i, n1i, n2i, Oj, Rj,
-                                             semi_j, n1j, n2j)
-    else:
-        ok, overlap, nx, ny, nz = finish_contact(X, Oi, Ri, semi_i, n1i, n2i, Oj, Rj, semi_j,
-                                                 n1j, n2j)
+    ok, overlap, nx, ny, nz = contact_at(solved, X, G, t, tj, Oi, Ri, semi_i, n1i, n2i, Oj, Rj,
+                                         semi_j, n1j, n2j)
     if not ok:
         return MAX_ITER, False, 0.0, 0.0, 0.0, 0.0, X, mu, iters, 0.0
     return status, True, overlap, nx, ny, nz, X, mu, iters, 0.0
