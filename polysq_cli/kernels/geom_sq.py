@@ -238,7 +238,6 @@ def midway_solve(Oi, Ri, semi_i, n1i, n2i, oct_i, Oj, Rj, semi_j, n1j, n2j, oct_
     mu = mu0
     qi, ix, iy, iz, ixx, iyy, izz, ixy, ixz, iyz = _q_world(X, Oi, Ri, semi_i, n1i, n2i, oct_i)
     qj, jx, jy, jz, jxx, jyy, jzz, jxy, jxz, jyz = _q_world(X, Oj, Rj, semi_j, n1j, n2j, oct_j)
-    fresh = True  # the Hessians are those of X
     # Two quadratic pieces (n1 = n2 = 2, one octant each): exact Taylor steps. The test is
     # taken once, for a loop of each kind: a test per piece inside the line search made the
     # cube-like bed's solves 5 % slower.
@@ -259,14 +258,14 @@ def midway_solve(Oi, Ri, semi_i, n1i, n2i, oct_i, Oj, Rj, semi_j, n1j, n2j, oct_
             return NOT_FINITE, X, mu, math.sqrt(abs(qi)), it, (ix, iy, iz), math.sqrt(abs(qj))
         if math.sqrt(r1x * r1x + r1y * r1y + r1z * r1z) <= tol * gnorm and abs(r2) <= tol * qi:
             return CONVERGED, X, mu, math.sqrt(qi), it, (ix, iy, iz), math.sqrt(qj)
-        if not fresh:
-            # All of it, q and gradient too: a quadratic piece's came from a Taylor step, and
-            # re-anchoring them here keeps the round-off of long cold solves from adding up.
+        if it > 0:
+            # The start's Hessians came with its gradients; a later iteration takes them here,
+            # with q and the gradient again: a quadratic piece's came from a Taylor step, and
+            # re-anchoring them keeps the round-off of long cold solves from adding up.
             qi, ix, iy, iz, ixx, iyy, izz, ixy, ixz, iyz = _q_world(X, Oi, Ri, semi_i, n1i, n2i,
                                                                     oct_i)
             qj, jx, jy, jz, jxx, jyy, jzz, jxy, jxz, jyz = _q_world(X, Oj, Rj, semi_j, n1j, n2j,
                                                                     oct_j)
-        fresh = False
         cx = ix - jx
         cy = iy - jy
         cz = iz - jz
@@ -501,7 +500,7 @@ def surface_along(X, nx, ny, nz, O, R, semi, n1, n2, oct_code, tol, max_iter):
 @jit
 def overlap_at(X, G, gi, gj, Oi, Ri, semi_i, n1i, n2i, Oj, Rj, semi_j, n1j, n2j):
     """Normal and overlap at a midway point X, from a vector G along grad g_i(X) and the gauges
-    gi = g_i(X), gj = g_j(X) (the last evaluation of ``midway_solve``, or ``finish_contact``'s).
+    gi = g_i(X), gj = g_j(X) (the last evaluation of ``midway_solve``, or ``contact_at``'s).
 
     The normal is the paper's n = grad g_i(X) / |grad g_i(X)|, from body i to body j. The overlap
     is measured between the two surface points that are deepest along n, the support points
@@ -539,23 +538,16 @@ def overlap_at(X, G, gi, gj, Oi, Ri, semi_i, n1i, n2i, Oj, Rj, semi_j, n1j, n2j)
 
 
 @jit
-def finish_contact(X, Oi, Ri, semi_i, n1i, n2i, Oj, Rj, semi_j, n1j, n2j):
-    """Normal and overlap from a midway point X that came with no evaluation (the dual solve's):
-    ``overlap_at`` after the two piecewise gauges at X. Returns (ok, overlap, nx, ny, nz)."""
-    gi, gx, gy, gz = gauge_grad_world(X, Oi, Ri, semi_i, n1i, n2i, -1)
-    gj = gauge_world(X, Oj, Rj, semi_j, n1j, n2j, -1)
-    return overlap_at(X, (gx, gy, gz), gi, gj, Oi, Ri, semi_i, n1i, n2i, Oj, Rj, semi_j, n1j,
-                      n2j)
-
-
-@jit
 def contact_at(solved, X, G, gi, gj, Oi, Ri, semi_i, n1i, n2i, Oj, Rj, semi_j, n1j, n2j):
-    """Normal and overlap of a touching pair at its midway point X: from the solve's last
-    evaluation (``overlap_at``: G, gi, gj) when ``solved`` by ``midway_solve``, else (the dual
-    solve's X, which came with none) by ``finish_contact``. Returns (ok, overlap, nx, ny, nz)."""
-    if solved:
-        return overlap_at(X, G, gi, gj, Oi, Ri, semi_i, n1i, n2i, Oj, Rj, semi_j, n1j, n2j)
-    return finish_contact(X, Oi, Ri, semi_i, n1i, n2i, Oj, Rj, semi_j, n1j, n2j)
+    """Normal and overlap of a touching pair at its midway point X (``overlap_at``): from the
+    solve's last evaluation (G, gi, gj) when ``solved`` by ``midway_solve``, else from the two
+    piecewise gauges at X (the dual solve's X comes with no evaluation).
+    Returns (ok, overlap, nx, ny, nz)."""
+    if not solved:
+        gi, gx, gy, gz = gauge_grad_world(X, Oi, Ri, semi_i, n1i, n2i, -1)
+        gj = gauge_world(X, Oj, Rj, semi_j, n1j, n2j, -1)
+        G = (gx, gy, gz)
+    return overlap_at(X, G, gi, gj, Oi, Ri, semi_i, n1i, n2i, Oj, Rj, semi_j, n1j, n2j)
 
 
 @jit
