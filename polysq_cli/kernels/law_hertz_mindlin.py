@@ -340,31 +340,35 @@ def _block_slot(blk, t, k, delta, nx, ny, nz, vx, vy, vz, m_eff, m_damp, r_eff, 
                 pz, hist):
     """Slot t of a block: contact row k's law inputs (``params`` as ``_params`` returns them)."""
     e_star, mu_s, mu_r, c_n, c_t, nu, tension, cmass, roll = params
-    blk[B_DELTA * LAW_BLOCK + t] = delta
-    blk[B_NX * LAW_BLOCK + t] = nx
-    blk[(B_NX + 1) * LAW_BLOCK + t] = ny
-    blk[(B_NX + 2) * LAW_BLOCK + t] = nz
-    blk[B_VX * LAW_BLOCK + t] = vx
-    blk[(B_VX + 1) * LAW_BLOCK + t] = vy
-    blk[(B_VX + 2) * LAW_BLOCK + t] = vz
-    blk[B_SX * LAW_BLOCK + t] = hist[k, H_SHEAR_X]
-    blk[(B_SX + 1) * LAW_BLOCK + t] = hist[k, H_SHEAR_Y]
-    blk[(B_SX + 2) * LAW_BLOCK + t] = hist[k, H_SHEAR_Z]
-    blk[B_M_EFF * LAW_BLOCK + t] = m_eff
-    blk[B_M_DAMP * LAW_BLOCK + t] = m_damp
-    blk[B_R_EFF * LAW_BLOCK + t] = r_eff
-    blk[B_E_STAR * LAW_BLOCK + t] = e_star
-    blk[B_MU_S * LAW_BLOCK + t] = mu_s
-    blk[B_C_N * LAW_BLOCK + t] = c_n
-    blk[B_C_T * LAW_BLOCK + t] = c_t
-    blk[B_NU * LAW_BLOCK + t] = nu
-    blk[B_TENSION * LAW_BLOCK + t] = 1.0 if tension else 0.0
-    blk[B_ROW * LAW_BLOCK + t] = k
-    blk[B_PX * LAW_BLOCK + t] = px
-    blk[(B_PX + 1) * LAW_BLOCK + t] = py
-    blk[(B_PX + 2) * LAW_BLOCK + t] = pz
-    blk[B_MU_R * LAW_BLOCK + t] = mu_r
-    blk[B_ROLL_SPRING * LAW_BLOCK + t] = 1.0 if roll else 0.0
+    # A view from slot t, so that every store has a constant offset: blk[c * LAW_BLOCK + t]
+    # with a t that LLVM cannot prove non-negative (a caller's running count) paid numba's
+    # wraparound test at each of the 25 stores (the sphere pass ran 1.15 x slower).
+    slot = blk[t:]
+    slot[B_DELTA * LAW_BLOCK] = delta
+    slot[B_NX * LAW_BLOCK] = nx
+    slot[(B_NX + 1) * LAW_BLOCK] = ny
+    slot[(B_NX + 2) * LAW_BLOCK] = nz
+    slot[B_VX * LAW_BLOCK] = vx
+    slot[(B_VX + 1) * LAW_BLOCK] = vy
+    slot[(B_VX + 2) * LAW_BLOCK] = vz
+    slot[B_SX * LAW_BLOCK] = hist[k, H_SHEAR_X]
+    slot[(B_SX + 1) * LAW_BLOCK] = hist[k, H_SHEAR_Y]
+    slot[(B_SX + 2) * LAW_BLOCK] = hist[k, H_SHEAR_Z]
+    slot[B_M_EFF * LAW_BLOCK] = m_eff
+    slot[B_M_DAMP * LAW_BLOCK] = m_damp
+    slot[B_R_EFF * LAW_BLOCK] = r_eff
+    slot[B_E_STAR * LAW_BLOCK] = e_star
+    slot[B_MU_S * LAW_BLOCK] = mu_s
+    slot[B_C_N * LAW_BLOCK] = c_n
+    slot[B_C_T * LAW_BLOCK] = c_t
+    slot[B_NU * LAW_BLOCK] = nu
+    slot[B_TENSION * LAW_BLOCK] = 1.0 if tension else 0.0
+    slot[B_ROW * LAW_BLOCK] = k
+    slot[B_PX * LAW_BLOCK] = px
+    slot[(B_PX + 1) * LAW_BLOCK] = py
+    slot[(B_PX + 2) * LAW_BLOCK] = pz
+    slot[B_MU_R * LAW_BLOCK] = mu_r
+    slot[B_ROLL_SPRING * LAW_BLOCK] = 1.0 if roll else 0.0
 
 
 @jit(inline="always")
