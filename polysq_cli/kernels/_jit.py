@@ -26,9 +26,10 @@ such helpers runs ``prange`` over chunks of rows, each chunk one serial function
 helpers inlined (``geom_pairs._newton_rows``, ``geom_mesh._particle_range``,
 ``broadphase._search_range``). Scalar helpers with branches and several return statements are
 not inlined by LLVM either: the per-particle rotation helpers of ``integrate`` are marked too
-(the angular velocity of 6000 spheres went 44 -> 10 us). Marking the Newton solver's scalar
-helpers (``shapefn``, ``geom_sq``) changed nothing measurable and only lengthened compiling, so
-they are left as they are.
+(the angular velocity of 6000 spheres went 44 -> 10 us), and so is the law's contact-point
+mass (``law_hertz_mindlin.contact_point_mass``: the pebble bed's law pass 357 -> 331 us).
+Marking the Newton solver's scalar helpers (``shapefn``, ``geom_sq``) changed nothing
+measurable and only lengthened compiling, so they are left as they are.
 
 
 Unsigned indices. numba tests every signed array index for a negative value, to wrap it as

@@ -54,17 +54,16 @@ def cos_sin(x):
 
 
 @jit(inline="always")
-def free_rotation(axis, h, inertia_k, qw, qx, qy, qz, lx, ly, lz):
+def free_rotation(axis, rate, qw, qx, qy, qz, lx, ly, lz):
     """Exact flow of the free rotor T_k = L_k^2 / (2 I_k) about one principal axis.
 
     Parameters
     ----------
     axis : int
         0, 1 or 2 for e_1, e_2, e_3 of the principal frame.
-    h : float
-        Duration of the sub-step, s.
-    inertia_k : float
-        Principal moment I_k about that axis, kg m^2, > 0.
+    rate : float
+        h / I_k: the sub-step's duration h (s) over the principal moment I_k about that axis
+        (kg m^2, > 0), so that theta = L_b,k * rate.
     qw, qx, qy, qz : float
         Unit quaternion, principal frame -> world.
     lx, ly, lz : float
@@ -77,11 +76,11 @@ def free_rotation(axis, h, inertia_k, qw, qx, qy, qz, lx, ly, lz):
         theta = L_b,k h / I_k (rad). A_P L_b, the world angular momentum, is unchanged.
     """
     if axis == 0:
-        theta = lx * h / inertia_k
+        theta = lx * rate
     elif axis == 1:
-        theta = ly * h / inertia_k
+        theta = ly * rate
     else:
-        theta = lz * h / inertia_k
+        theta = lz * rate
     ch, sh = cos_sin(0.5 * theta)
     c = 1.0 - 2.0 * sh * sh
     s = 2.0 * sh * ch
@@ -117,12 +116,17 @@ def no_squish_rotate(dt, qw, qx, qy, qz, lx, ly, lz, i1, i2, i3):
         The renormalised quaternion after the sequence (3, dt/2), (2, dt/2), (1, dt), (2, dt/2),
         (3, dt/2) of exact free rotations, and L_b in the new principal frame.
     """
+    # The three rates first: a division inside each sub-rotation lay on the chain of five
+    # dependent rotations (the pebble bed's rotations ran 1.2 x slower).
     h = 0.5 * dt
-    qw, qx, qy, qz, lx, ly, lz = free_rotation(2, h, i3, qw, qx, qy, qz, lx, ly, lz)
-    qw, qx, qy, qz, lx, ly, lz = free_rotation(1, h, i2, qw, qx, qy, qz, lx, ly, lz)
-    qw, qx, qy, qz, lx, ly, lz = free_rotation(0, dt, i1, qw, qx, qy, qz, lx, ly, lz)
-    qw, qx, qy, qz, lx, ly, lz = free_rotation(1, h, i2, qw, qx, qy, qz, lx, ly, lz)
-    qw, qx, qy, qz, lx, ly, lz = free_rotation(2, h, i3, qw, qx, qy, qz, lx, ly, lz)
+    r1 = dt / i1
+    r2 = h / i2
+    r3 = h / i3
+    qw, qx, qy, qz, lx, ly, lz = free_rotation(2, r3, qw, qx, qy, qz, lx, ly, lz)
+    qw, qx, qy, qz, lx, ly, lz = free_rotation(1, r2, qw, qx, qy, qz, lx, ly, lz)
+    qw, qx, qy, qz, lx, ly, lz = free_rotation(0, r1, qw, qx, qy, qz, lx, ly, lz)
+    qw, qx, qy, qz, lx, ly, lz = free_rotation(1, r2, qw, qx, qy, qz, lx, ly, lz)
+    qw, qx, qy, qz, lx, ly, lz = free_rotation(2, r3, qw, qx, qy, qz, lx, ly, lz)
     qw, qx, qy, qz = quat_normalize(qw, qx, qy, qz)
     return qw, qx, qy, qz, lx, ly, lz
 

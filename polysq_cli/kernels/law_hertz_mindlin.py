@@ -580,7 +580,7 @@ def _point_velocity(vel, omega, pos, p, px, py, pz):
     return vel[p, 0] + cx, vel[p, 1] + cy, vel[p, 2] + cz
 
 
-@jit
+@jit(inline="always")
 def contact_point_mass(rx, ry, rz, nx, ny, nz, mass, i1, i2, i3, qw, qx, qy, qz):
     """1 / m_eff contribution of one body at a contact point along n: 1/m + (r x n) I^-1 (r x n).
 
@@ -601,7 +601,7 @@ def contact_point_mass(rx, ry, rz, nx, ny, nz, mass, i1, i2, i3, qw, qx, qy, qz)
     return inv_m + bx * bx / i1 + by * by / i2 + bz * bz / i3
 
 
-@jit
+@jit(inline="always")
 def _body_point_mass(pos, quat, inertia, mass, k, px, py, pz, nx, ny, nz):
     return contact_point_mass(px - pos[k, 0], py - pos[k, 1], pz - pos[k, 2], nx, ny, nz,
                               mass[k], inertia[k, 0], inertia[k, 1], inertia[k, 2], quat[k, 0],
