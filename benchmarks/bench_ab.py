@@ -5,11 +5,13 @@
 
 A tree is a checkout of polysq (``git worktree add /tmp/old <commit>``). ``--bed`` is a shape
 of ``bench_throughput`` (its 1500-particle bed at rest, from its cache under runs/bench_beds,
-made there first by this tree if missing) or the path of a pickled scene. Each round runs
-one process per tree, in turn, with ``PYTHONPATH`` and the working directory set to the tree
-(so each uses its own kernels and numba cache); a process loads the scene, runs 20 steps, then
-times ``--blocks`` blocks of ``--steps`` steps and reports its fastest block. The table gives
-every process's figure and the minimum per tree, and the ratio of the minima.
+made there first by this tree if missing), ``hopper`` (the 6000-sphere hopper of
+``bench_step_parts`` after 1000 discharge steps, cached there too; try ``--threads 2``) or
+the path of a pickled scene. Each round runs one process per tree, in turn, with
+``PYTHONPATH`` and the working directory set to the tree (so each uses its own kernels and
+numba cache); a process loads the scene, runs 20 steps, then times ``--blocks`` blocks of
+``--steps`` steps and reports its fastest block. The table gives every process's figure and
+the minimum per tree, and the ratio of the minima.
 
 Why processes and minima: on the shared 2-core machine of the twelfth session the same bed ran
 at 343 µs/step in one process and 553 in the next (the same code, the same array offsets), while
@@ -42,13 +44,33 @@ for _ in range(blocks):
 print(best / steps * 1e6)
 """
 
+HOPPER_STEPS = 1000
+
+
 def bed_file(bed: str) -> Path:
-    """The pickled scene of ``bed``: a path as given, or bench_throughput's bed of that shape."""
+    """The pickled scene of ``bed``: a path as given, ``hopper`` (the 6000-sphere hopper of
+    ``bench_step_parts`` after HOPPER_STEPS discharge steps, pickled under runs/bench_beds the
+    first time), or bench_throughput's bed of that shape."""
     if Path(bed).is_file():
         return Path(bed)
     sys.path.insert(0, str(HERE))
     import bench_throughput as bt
 
+    if bed == "hopper":
+        path = Path(bt.BED_CACHE) / f"hopper_discharge{HOPPER_STEPS}.pkl"
+        if not path.is_file():
+            import pickle
+
+            import bench_step_parts as bsp
+
+            scene = bsp.discharging_hopper(HOPPER_STEPS)
+            scene.scratch = {}
+            path.parent.mkdir(parents=True, exist_ok=True)
+            tmp = path.with_suffix(".tmp")
+            with open(tmp, "wb") as f:
+                pickle.dump(scene, f)
+            tmp.replace(path)
+        return path
     bt.bed_at_rest(bed, 1500, bt.SETTLE_S, bt.REST_SPEED, bt.MAX_REST_S, bt.BED_CACHE)
     return (Path(bt.BED_CACHE) / f"{bed}_1500_settle{bt.SETTLE_S:g}_rest{bt.REST_SPEED:g}_"
             f"{bt.MAX_REST_S:g}.pkl")
