@@ -363,10 +363,7 @@ def _block_slot(blk, t, k, delta, nx, ny, nz, vx, vy, vz, m_eff, m_damp, r_eff, 
     slot[B_C_T * LAW_BLOCK] = c_t
     slot[B_NU * LAW_BLOCK] = nu
     slot[B_TENSION * LAW_BLOCK] = 1.0 if tension else 0.0
-    # The row as a double through int64 (``_block_common`` reads it back so): x86 before
-    # AVX-512 converts uint64 <-> float64 in several instructions, int64 in one (the sphere
-    # pass 174 -> 166 us on the 1500-sphere bed).
-    slot[B_ROW * LAW_BLOCK] = np.int64(k)
+    slot[B_ROW * LAW_BLOCK] = k
     slot[B_PX * LAW_BLOCK] = px
     slot[(B_PX + 1) * LAW_BLOCK] = py
     slot[(B_PX + 2) * LAW_BLOCK] = pz
@@ -463,8 +460,7 @@ def _block_rolling(blk, t, k, hist, f, w_rel, ri, rj, dt):
 def _block_common(blk, t, hist):
     """Slot t after ``hertz_mindlin_block``: (row k, force on j (3-tuple), contact point,
     sliding), the new tangential spring stored in hist."""
-    # Unsigned (no wraparound test, kernels._jit), from the int64 that ``_block_slot`` stored.
-    k = np.uint64(np.int64(blk[B_ROW * LAW_BLOCK + t]))
+    k = np.uint64(blk[B_ROW * LAW_BLOCK + t])  # unsigned: no wraparound test (kernels._jit)
     hist[k, H_SHEAR_X] = blk[B_SX * LAW_BLOCK + t]
     hist[k, H_SHEAR_Y] = blk[(B_SX + 1) * LAW_BLOCK + t]
     hist[k, H_SHEAR_Z] = blk[(B_SX + 2) * LAW_BLOCK + t]
