@@ -141,25 +141,6 @@ def sq_gauge_hess(x, y, z, a, b, c, n1, n2):
 
 
 @jit
-def sq_q_grad(x, y, z, a, b, c, n1, n2):
-    """q = g^2 and its gradient in the local frame: (q, qx, qy, qz), gradient in 1/m.
-
-    q has the level sets of g and is what the midway solve works with (geom_sq). For
-    n1 = n2 = 2 it is the quadratic form (x/a)^2 + (y/b)^2 + (z/c)^2, with no root and no
-    division by g.
-    """
-    if n1 == 2.0 and n2 == 2.0:
-        ia = 1.0 / (a * a)
-        ib = 1.0 / (b * b)
-        ic = 1.0 / (c * c)
-        return (x * x * ia + y * y * ib + z * z * ic, 2.0 * x * ia, 2.0 * y * ib,
-                2.0 * z * ic)
-    g, gx, gy, gz = sq_gauge_grad(x, y, z, a, b, c, n1, n2)
-    t = 2.0 * g
-    return g * g, t * gx, t * gy, t * gz
-
-
-@jit
 def ellipsoid_q_hess(x, y, z, a, b, c):
     """q = g^2 of an ellipsoid piece (n1 = n2 = 2) with its gradient and its constant, diagonal
     Hessian in the local frame: (q, qx, qy, qz, hxx, hyy, hzz) = ((x/a)^2 + (y/b)^2 + (z/c)^2,
@@ -168,6 +149,22 @@ def ellipsoid_q_hess(x, y, z, a, b, c):
     ib = 2.0 / (b * b)
     ic = 2.0 / (c * c)
     return (0.5 * (x * x * ia + y * y * ib + z * z * ic), x * ia, y * ib, z * ic, ia, ib, ic)
+
+
+@jit
+def sq_q_grad(x, y, z, a, b, c, n1, n2):
+    """q = g^2 and its gradient in the local frame: (q, qx, qy, qz), gradient in 1/m.
+
+    q has the level sets of g and is what the midway solve works with (geom_sq). For
+    n1 = n2 = 2 it is the quadratic form of ``ellipsoid_q_hess``, with no root and no
+    division by g.
+    """
+    if n1 == 2.0 and n2 == 2.0:
+        q, qx, qy, qz, _, _, _ = ellipsoid_q_hess(x, y, z, a, b, c)
+        return q, qx, qy, qz
+    g, gx, gy, gz = sq_gauge_grad(x, y, z, a, b, c, n1, n2)
+    t = 2.0 * g
+    return g * g, t * gx, t * gy, t * gz
 
 
 @jit
