@@ -28,8 +28,14 @@ helpers inlined (``geom_pairs._newton_rows``, ``geom_mesh._particle_range``,
 not inlined by LLVM either: the per-particle rotation helpers of ``integrate`` are marked too
 (the angular velocity of 6000 spheres went 44 -> 10 us), and so is the law's contact-point
 mass (``law_hertz_mindlin.contact_point_mass``: the pebble bed's law pass 357 -> 331 us).
-Marking the Newton solver's scalar helpers (``shapefn``, ``geom_sq``) changed nothing
-measurable and only lengthened compiling, so they are left as they are.
+Scalar helpers pay for a call too: numba flattens tuple arguments, so the Newton solver's
+helpers take some 50 scalars each, most of them through the stack. The contact functions on the
+path of a warm contact are therefore inlined into ``geom_pairs._newton_rows``
+(``geom_polysq.contact_polysq``, ``geom_sq.contact_sq``, ``midway_solve``'s dispatch, the
+quadratic solve, ``contact_at``, ``overlap_at``): the pebble bed's warm contacts went 294 -> 156
+ns with the quadratic solve (fifteenth session). The general solve and the shape functions stay
+calls (several call sites each, and their ``pow`` dominate them). ``int(x)`` of a float is a call
+to numba's ``int`` implementation as well: kernels cast with ``np.int64(x)``.
 
 
 Unsigned indices. numba tests every signed array index for a negative value, to wrap it as

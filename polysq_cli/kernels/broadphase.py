@@ -64,7 +64,7 @@ def _cell_coord(x, lo, inv_h, n):
         return 0
     if v > n - 1:
         return n - 1
-    return int(v)
+    return np.int64(v)
 
 
 @jit(inline="always")

@@ -72,7 +72,7 @@ def _frame(k, i, j, origin, rot, shape_id, semi_axes, blockiness, r_bound):
 def _warm_guess(k, hist, Ri, L):
     """Warm-start point (normalised world frame) from the history stored in body i's frame."""
     x, y, z = rot_apply(Ri, hist[k, H_X0_X] / L, hist[k, H_X0_Y] / L, hist[k, H_X0_Z] / L)
-    return hist[k, H_WARM] > 0.5, (x, y, z), hist[k, H_MU], int(hist[k, H_OCT])
+    return hist[k, H_WARM] > 0.5, (x, y, z), hist[k, H_MU], np.int64(hist[k, H_OCT])
 
 
 @jit(inline="always")

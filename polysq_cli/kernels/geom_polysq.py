@@ -83,7 +83,7 @@ def _accepts(X, Oi, Ri, ki, Oj, Rj, kj):
     return in_octant(xi, yi, zi, ki, OCTANT_EPS) and in_octant(xj, yj, zj, kj, OCTANT_EPS)
 
 
-@jit
+@jit(inline="always")
 def contact_polysq(Oi, Ri, semi_i, n1i, n2i, Oj, Rj, semi_j, n1j, n2j, warm, Xw, muw, octw,
                    tol, max_iter):
     """Contact of two poly-superquadrics (normalised lengths, see geom_sq).

@@ -170,26 +170,6 @@ def _q_grad_world(X, O, R, semi, n1, n2, oct_code):
 
 
 @jit
-def _quadratic_step(at, d, alpha):
-    """q and its world gradient at X + alpha d on a quadratic piece (an ellipsoid's, or one
-    octant of a poly-ellipsoid), from ``at`` = (q, grad q, Hessian) at X as ``_q_world`` gives
-    them: the piece is its own second-order Taylor expansion, so this is exact, without an
-    evaluation.
-
-    Round-off: q + alpha grad q . d + alpha^2 d . H d / 2 loses the digits of its largest term,
-    which for a large step on a strongly curved piece (the hemisphere's 1/600 sliver, H up to
-    4e5) is 1e5 times q; ``midway_solve`` therefore takes one such step from evaluated values
-    at a time, never a chain of them. From a warm start (a step of 1e-6) the loss is nil."""
-    q, gx, gy, gz, hxx, hyy, hzz, hxy, hxz, hyz = at
-    hx = alpha * (hxx * d[0] + hxy * d[1] + hxz * d[2])
-    hy = alpha * (hxy * d[0] + hyy * d[1] + hyz * d[2])
-    hz = alpha * (hxz * d[0] + hyz * d[1] + hzz * d[2])
-    # q(X + a d) = q + a (grad q + a H d / 2) . d
-    step = alpha * ((gx + 0.5 * hx) * d[0] + (gy + 0.5 * hy) * d[1] + (gz + 0.5 * hz) * d[2])
-    return q + step, gx + hx, gy + hy, gz + hz
-
-
-@jit
 def _descends(ix, iy, iz, jx, jy, jz, qi, qj, mu, alpha, phi):
     """Armijo test of the line search: |residual|^2 at the trial point (gradients, q values and
     multiplier there) below (1 - 1e-4 alpha) phi, phi that of the start."""
@@ -200,7 +180,64 @@ def _descends(ix, iy, iz, jx, jy, jz, qi, qj, mu, alpha, phi):
     return ex * ex + ey * ey + ez * ez + e2 * e2 <= (1.0 - 1e-4 * alpha) * phi
 
 
+@jit(inline="always")
+def _newton_step(ix, iy, iz, jx, jy, jz, qi, qj, mu, axx, ayy, azz, axy, axz, ayz):
+    """The Newton step (dX, dmu) of the midway system at a point with gradients grad q_i,
+    grad q_j, values q_i, q_j, multiplier mu and A = H_i + mu H_j (xx, yy, zz, xy, xz, yz).
+
+    The gauge Hessians are singular along the radial directions, which coincide for spheres,
+    so A is augmented with rho c c^T, c = grad q_i - grad q_j (exact: the second block row
+    c . dX = -r2 is enforced), and a tiny Levenberg term for flat faces, where both Hessians
+    are near-singular in the tangent plane; the Schur complement on dmu needs two solves with
+    that matrix. Returns (ok, dx, dy, dz, dmu, |dX|, alpha): alpha <= 1 keeps mu positive and
+    the step at most 0.25 (normalised); ok is False for a singular system."""
+    r1x = ix + mu * jx
+    r1y = iy + mu * jy
+    r1z = iz + mu * jz
+    r2 = qi - qj
+    cx = ix - jx
+    cy = iy - jy
+    cz = iz - jz
+    cc = cx * cx + cy * cy + cz * cz
+    tr = abs(axx) + abs(ayy) + abs(azz)
+    rho = tr / cc if cc > 0.0 else 0.0
+    lam = 1e-10 * tr
+    axx += rho * cx * cx + lam
+    ayy += rho * cy * cy + lam
+    azz += rho * cz * cz + lam
+    axy += rho * cx * cy
+    axz += rho * cx * cz
+    ayz += rho * cy * cz
+    # (A + rho c c^T) dX + b dmu = -r1 - rho c r2 ;  c . dX = -r2 ;  b = grad q_j.
+    ok1, ux, uy, uz = solve_sym3(axx, ayy, azz, axy, axz, ayz,
+                                  -r1x - rho * cx * r2, -r1y - rho * cy * r2,
+                                  -r1z - rho * cz * r2)
+    ok2, wx, wy, wz = solve_sym3(axx, ayy, azz, axy, axz, ayz, jx, jy, jz)
+    den = cx * wx + cy * wy + cz * wz
+    if not (ok1 and ok2) or den == 0.0:
+        return False, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+    dmu = (cx * ux + cy * uy + cz * uz + r2) / den
+    dx = ux - wx * dmu
+    dy = uy - wy * dmu
+    dz = uz - wz * dmu
+    step = math.sqrt(dx * dx + dy * dy + dz * dz)
+    alpha = 1.0
+    if mu + dmu < 0.1 * mu:
+        alpha = 0.9 * mu / (-dmu)
+    if alpha * step > 0.25:
+        alpha = 0.25 / step
+    return True, dx, dy, dz, dmu, step, alpha
+
+
 @jit
+def _stalled(step, r1sq, gsq, r2, qi):
+    """Round-off floor: with very unequal semi-axes (the 0.01 mm sliver) the residual stalls
+    near 1e-11 while the step is at machine precision; that point is converged."""
+    return (step <= STALL_STEP and r1sq <= STALL_RESIDUAL * STALL_RESIDUAL * gsq
+            and abs(r2) <= STALL_RESIDUAL * qi)
+
+
+@jit(inline="always")
 def midway_solve(Oi, Ri, semi_i, n1i, n2i, oct_i, Oj, Rj, semi_j, n1j, n2j, oct_j,
                  X0, mu0, tol, max_iter):
     """Newton solve of the midway-point system from the guess (X0, mu0).
@@ -231,18 +268,32 @@ def midway_solve(Oi, Ri, semi_i, n1i, n2i, oct_i, Oj, Rj, semi_j, n1j, n2j, oct_
     Hessians then repeat. Later iterations test the residual from the line search's gradients
     before any Hessian: the last iteration's line search gives the residual that ends the solve.
     Two quadratic pieces (n1 = n2 = 2 with a fixed octant: ellipsoids, and the octants of
-    poly-ellipsoids such as the pebble) are not evaluated in the line search at all
-    (``_quadratic_step``), so a warm contact evaluates each body once.
+    poly-ellipsoids such as the pebble) are solved by ``_quadratic_midway``, the same iteration
+    in body i's frame; any other pair by ``_general_midway``.
+
+    This dispatch, the quadratic solve and the contact functions around it are inlined
+    (``inline="always"``) so that a warm contact of quadratic pieces makes no call: a call
+    passes some 50 scalars (the tuples are flattened), most of them through the stack, and
+    the calls of a warm pebble contact took about half its time (pebble bed at rest, one
+    thread, with the quadratic solve: 294 -> 156 ns per touching pair, benchmarks/RESULTS.md).
+    The general solve stays a call (four call sites, and its evaluations dominate it).
     """
+    if n1i == 2.0 and n2i == 2.0 and oct_i >= 0 and n1j == 2.0 and n2j == 2.0 and oct_j >= 0:
+        ai, bi, ci = piece_axes(0.0, 0.0, 0.0, semi_i, oct_i)
+        aj, bj, cj = piece_axes(0.0, 0.0, 0.0, semi_j, oct_j)
+        return _quadratic_midway(Oi, Ri, ai, bi, ci, Oj, Rj, aj, bj, cj, X0, mu0, tol, max_iter)
+    return _general_midway(Oi, Ri, semi_i, n1i, n2i, oct_i, Oj, Rj, semi_j, n1j, n2j, oct_j, X0,
+                           mu0, tol, max_iter)
+
+
+@jit
+def _general_midway(Oi, Ri, semi_i, n1i, n2i, oct_i, Oj, Rj, semi_j, n1j, n2j, oct_j,
+                   X0, mu0, tol, max_iter):
+    """``midway_solve`` for any other pair of pieces."""
     X = X0
     mu = mu0
     qi, ix, iy, iz, ixx, iyy, izz, ixy, ixz, iyz = _q_world(X, Oi, Ri, semi_i, n1i, n2i, oct_i)
     qj, jx, jy, jz, jxx, jyy, jzz, jxy, jxz, jyz = _q_world(X, Oj, Rj, semi_j, n1j, n2j, oct_j)
-    # Two quadratic pieces (n1 = n2 = 2, one octant each): exact Taylor steps. The test is
-    # taken once, for a loop of each kind: a test per piece inside the line search made the
-    # cube-like bed's solves 5 % slower.
-    quadratic = (n1i == 2.0 and n2i == 2.0 and oct_i >= 0 and n1j == 2.0 and n2j == 2.0
-                 and oct_j >= 0)
     if not mu > 0.0:
         nj = math.sqrt(jx * jx + jy * jy + jz * jz)
         ni = math.sqrt(ix * ix + iy * iy + iz * iz)
@@ -252,91 +303,153 @@ def midway_solve(Oi, Ri, semi_i, n1i, n2i, oct_i, Oj, Rj, semi_j, n1j, n2j, oct_
         r1y = iy + mu * jy
         r1z = iz + mu * jz
         r2 = qi - qj
-        phi = r1x * r1x + r1y * r1y + r1z * r1z + r2 * r2
-        gnorm = math.sqrt(ix * ix + iy * iy + iz * iz)
-        if not (finite(r1x + r1y + r1z + r2) and finite(gnorm)):
+        r1sq = r1x * r1x + r1y * r1y + r1z * r1z
+        phi = r1sq + r2 * r2
+        gsq = ix * ix + iy * iy + iz * iz
+        if not (finite(phi) and finite(gsq)):
             return NOT_FINITE, X, mu, math.sqrt(abs(qi)), it, (ix, iy, iz), math.sqrt(abs(qj))
-        if math.sqrt(r1x * r1x + r1y * r1y + r1z * r1z) <= tol * gnorm and abs(r2) <= tol * qi:
+        if r1sq <= tol * tol * gsq and abs(r2) <= tol * qi:
             return CONVERGED, X, mu, math.sqrt(qi), it, (ix, iy, iz), math.sqrt(qj)
         if it > 0:
             # The start's Hessians came with its gradients; a later iteration takes them here,
-            # with q and the gradient again: a quadratic piece's came from a Taylor step, and
-            # re-anchoring them keeps the round-off of long cold solves from adding up.
+            # with q and the gradient again.
             qi, ix, iy, iz, ixx, iyy, izz, ixy, ixz, iyz = _q_world(X, Oi, Ri, semi_i, n1i, n2i,
                                                                     oct_i)
             qj, jx, jy, jz, jxx, jyy, jzz, jxy, jxz, jyz = _q_world(X, Oj, Rj, semi_j, n1j, n2j,
                                                                     oct_j)
-        cx = ix - jx
-        cy = iy - jy
-        cz = iz - jz
-        axx = ixx + mu * jxx
-        ayy = iyy + mu * jyy
-        azz = izz + mu * jzz
-        axy = ixy + mu * jxy
-        axz = ixz + mu * jxz
-        ayz = iyz + mu * jyz
-        # Augment with rho c c^T (exact: c . dX = -r2 is enforced) and a tiny Levenberg term
-        # for flat faces, where both Hessians are near-singular in the tangent plane.
-        cc = cx * cx + cy * cy + cz * cz
-        tr = abs(axx) + abs(ayy) + abs(azz)
-        rho = tr / cc if cc > 0.0 else 0.0
-        lam = 1e-10 * tr
-        axx += rho * cx * cx + lam
-        ayy += rho * cy * cy + lam
-        azz += rho * cz * cz + lam
-        axy += rho * cx * cy
-        axz += rho * cx * cz
-        ayz += rho * cy * cz
-        # (A + rho c c^T) dX + b dmu = -r1 - rho c r2 ;  c . dX = -r2 ;  b = grad q_j.
-        ok1, ux, uy, uz = solve_sym3(axx, ayy, azz, axy, axz, ayz,
-                                      -r1x - rho * cx * r2, -r1y - rho * cy * r2,
-                                      -r1z - rho * cz * r2)
-        ok2, wx, wy, wz = solve_sym3(axx, ayy, azz, axy, axz, ayz, jx, jy, jz)
-        if not (ok1 and ok2):
+        ok, dx, dy, dz, dmu, step, alpha = _newton_step(
+            ix, iy, iz, jx, jy, jz, qi, qj, mu, ixx + mu * jxx, iyy + mu * jyy, izz + mu * jzz,
+            ixy + mu * jxy, ixz + mu * jxz, iyz + mu * jyz)
+        if not ok:
             return SINGULAR, X, mu, math.sqrt(qi), it, (ix, iy, iz), math.sqrt(qj)
-        den = cx * wx + cy * wy + cz * wz
-        if den == 0.0:
-            return SINGULAR, X, mu, math.sqrt(qi), it, (ix, iy, iz), math.sqrt(qj)
-        dmu = (cx * ux + cy * uy + cz * uz + r2) / den
-        dx = ux - wx * dmu
-        dy = uy - wy * dmu
-        dz = uz - wz * dmu
-        step = math.sqrt(dx * dx + dy * dy + dz * dz)
-        # Round-off floor: with very unequal semi-axes (the 0.01 mm sliver) the residual stalls
-        # near 1e-11 while the step is at machine precision; that point is converged.
-        if step <= STALL_STEP and math.sqrt(r1x * r1x + r1y * r1y + r1z * r1z) <= \
-                STALL_RESIDUAL * gnorm and abs(r2) <= STALL_RESIDUAL * qi:
+        if _stalled(step, r1sq, gsq, r2, qi):
             return CONVERGED, X, mu, math.sqrt(qi), it, (ix, iy, iz), math.sqrt(qj)
-        # Keep mu positive and the step bounded, then backtrack on |residual|^2.
-        alpha = 1.0
-        if mu + dmu < 0.1 * mu:
-            alpha = 0.9 * mu / (-dmu)
-        if alpha * step > 0.25:
-            alpha = 0.25 / step
-        if quadratic:
-            d = (dx, dy, dz)
-            at_i = (qi, ix, iy, iz, ixx, iyy, izz, ixy, ixz, iyz)
-            at_j = (qj, jx, jy, jz, jxx, jyy, jzz, jxy, jxz, jyz)
-            for _ in range(30):
-                Xn = (X[0] + alpha * dx, X[1] + alpha * dy, X[2] + alpha * dz)
-                mun = mu + alpha * dmu
-                qi, ix, iy, iz = _quadratic_step(at_i, d, alpha)
-                qj, jx, jy, jz = _quadratic_step(at_j, d, alpha)
-                if _descends(ix, iy, iz, jx, jy, jz, qi, qj, mun, alpha, phi):
-                    break
-                alpha *= 0.5
-        else:
-            for _ in range(30):
-                Xn = (X[0] + alpha * dx, X[1] + alpha * dy, X[2] + alpha * dz)
-                mun = mu + alpha * dmu
-                qi, ix, iy, iz = _q_grad_world(Xn, Oi, Ri, semi_i, n1i, n2i, oct_i)
-                qj, jx, jy, jz = _q_grad_world(Xn, Oj, Rj, semi_j, n1j, n2j, oct_j)
-                if _descends(ix, iy, iz, jx, jy, jz, qi, qj, mun, alpha, phi):
-                    break
-                alpha *= 0.5
+        # Backtrack on |residual|^2.
+        for _ in range(30):
+            Xn = (X[0] + alpha * dx, X[1] + alpha * dy, X[2] + alpha * dz)
+            mun = mu + alpha * dmu
+            qi, ix, iy, iz = _q_grad_world(Xn, Oi, Ri, semi_i, n1i, n2i, oct_i)
+            qj, jx, jy, jz = _q_grad_world(Xn, Oj, Rj, semi_j, n1j, n2j, oct_j)
+            if _descends(ix, iy, iz, jx, jy, jz, qi, qj, mun, alpha, phi):
+                break
+            alpha *= 0.5
         X = Xn
         mu = mun
     return MAX_ITER, X, mu, math.sqrt(abs(qi)), max_iter, (ix, iy, iz), math.sqrt(abs(qj))
+
+
+@jit(inline="always")
+def _quadratic_midway(Oi, Ri, ai, bi, ci, Oj, Rj, aj, bj, cj, X0, mu0, tol, max_iter):
+    """``midway_solve`` for two quadratic pieces: the octant (ai, bi, ci) of body i and
+    (aj, bj, cj) of body j, n1 = n2 = 2 (ellipsoids, and the octants of poly-ellipsoids such
+    as the pebble). The iteration and tests of ``_general_midway`` (and the point after the
+    last step is tested too), in body i's frame, where
+
+        q_i(x) = x . D_i x,    q_j(x) = (x - o) . M (x - o),    M = R D_j R^T,
+
+    D = diag(1/a^2, 1/b^2, 1/c^2), R = R_i^T R_j and o = R_i^T (O_j - O_i): the Hessians 2 D_i
+    and 2 M are constant, taken once, and an evaluation needs the one rotation R (no world
+    frame), so the line search evaluates its trial points instead of extrapolating them."""
+    ei0 = 1.0 / (ai * ai)
+    ei1 = 1.0 / (bi * bi)
+    ei2 = 1.0 / (ci * ci)
+    ej0 = 1.0 / (aj * aj)
+    ej1 = 1.0 / (bj * bj)
+    ej2 = 1.0 / (cj * cj)
+    # R = R_i^T R_j (row-major R_i, R_j): R[r][c] = sum_k Ri[3k + r] Rj[3k + c].
+    r00 = Ri[0] * Rj[0] + Ri[3] * Rj[3] + Ri[6] * Rj[6]
+    r01 = Ri[0] * Rj[1] + Ri[3] * Rj[4] + Ri[6] * Rj[7]
+    r02 = Ri[0] * Rj[2] + Ri[3] * Rj[5] + Ri[6] * Rj[8]
+    r10 = Ri[1] * Rj[0] + Ri[4] * Rj[3] + Ri[7] * Rj[6]
+    r11 = Ri[1] * Rj[1] + Ri[4] * Rj[4] + Ri[7] * Rj[7]
+    r12 = Ri[1] * Rj[2] + Ri[4] * Rj[5] + Ri[7] * Rj[8]
+    r20 = Ri[2] * Rj[0] + Ri[5] * Rj[3] + Ri[8] * Rj[6]
+    r21 = Ri[2] * Rj[1] + Ri[5] * Rj[4] + Ri[8] * Rj[7]
+    r22 = Ri[2] * Rj[2] + Ri[5] * Rj[5] + Ri[8] * Rj[8]
+    # M = R D_j R^T.
+    s00 = r00 * ej0
+    s01 = r01 * ej1
+    s02 = r02 * ej2
+    s10 = r10 * ej0
+    s11 = r11 * ej1
+    s12 = r12 * ej2
+    mxx = s00 * r00 + s01 * r01 + s02 * r02
+    myy = s10 * r10 + s11 * r11 + s12 * r12
+    mzz = (r20 * r20 * ej0 + r21 * r21 * ej1 + r22 * r22 * ej2)
+    mxy = s00 * r10 + s01 * r11 + s02 * r12
+    mxz = s00 * r20 + s01 * r21 + s02 * r22
+    myz = s10 * r20 + s11 * r21 + s12 * r22
+    ox, oy, oz = rot_apply_t(Ri, Oj[0] - Oi[0], Oj[1] - Oi[1], Oj[2] - Oi[2])
+    x, y, z = rot_apply_t(Ri, X0[0] - Oi[0], X0[1] - Oi[1], X0[2] - Oi[2])
+    mu = mu0
+    R = (r00, r01, r02, r10, r11, r12, r20, r21, r22)
+    qi, ix, iy, iz, qj, jx, jy, jz = _quadratic_pair(x, y, z, ei0, ei1, ei2, ox, oy, oz, R, ej0,
+                                                      ej1, ej2)
+    if not mu > 0.0:
+        nj = math.sqrt(jx * jx + jy * jy + jz * jz)
+        ni = math.sqrt(ix * ix + iy * iy + iz * iz)
+        mu = ni / nj if nj > 0.0 and ni > 0.0 else 1.0
+    status = MAX_ITER
+    it = 0
+    while True:
+        r1x = ix + mu * jx
+        r1y = iy + mu * jy
+        r1z = iz + mu * jz
+        r2 = qi - qj
+        r1sq = r1x * r1x + r1y * r1y + r1z * r1z
+        phi = r1sq + r2 * r2
+        gsq = ix * ix + iy * iy + iz * iz
+        if not (finite(phi) and finite(gsq)):
+            status = NOT_FINITE
+            break
+        if r1sq <= tol * tol * gsq and abs(r2) <= tol * qi:
+            status = CONVERGED
+            break
+        if it == max_iter:
+            break
+        ok, dx, dy, dz, dmu, step, alpha = _newton_step(
+            ix, iy, iz, jx, jy, jz, qi, qj, mu, 2.0 * (ei0 + mu * mxx), 2.0 * (ei1 + mu * myy),
+            2.0 * (ei2 + mu * mzz), 2.0 * mu * mxy, 2.0 * mu * mxz, 2.0 * mu * myz)
+        if not ok:
+            status = SINGULAR
+            break
+        if _stalled(step, r1sq, gsq, r2, qi):
+            status = CONVERGED
+            break
+        for _ in range(30):
+            xn = x + alpha * dx
+            yn = y + alpha * dy
+            zn = z + alpha * dz
+            mun = mu + alpha * dmu
+            qi, ix, iy, iz, qj, jx, jy, jz = _quadratic_pair(xn, yn, zn, ei0, ei1, ei2, ox, oy,
+                                                              oz, R, ej0, ej1, ej2)
+            if _descends(ix, iy, iz, jx, jy, jz, qi, qj, mun, alpha, phi):
+                break
+            alpha *= 0.5
+        x = xn
+        y = yn
+        z = zn
+        mu = mun
+        it += 1
+    wx, wy, wz = rot_apply(Ri, x, y, z)
+    G = rot_apply(Ri, ix, iy, iz)
+    return (status, (Oi[0] + wx, Oi[1] + wy, Oi[2] + wz), mu, math.sqrt(abs(qi)), it, G,
+            math.sqrt(abs(qj)))
+
+
+@jit(inline="always")
+def _quadratic_pair(x, y, z, ei0, ei1, ei2, ox, oy, oz, R, ej0, ej1, ej2):
+    """q_i, grad q_i, q_j, grad q_j of ``_quadratic_midway`` at (x, y, z) in body i's frame;
+    q_j is taken in body j's frame (its point R^T (x - o)), where a sliver's 1 / c^2 multiplies
+    its own coordinate only: through M in body i's frame it would cost q_j 1 / c^2 times the
+    round-off of the point, and the residual could then not reach the tolerance."""
+    ux, uy, uz = rot_apply_t(R, x - ox, y - oy, z - oz)
+    wx = ej0 * ux
+    wy = ej1 * uy
+    wz = ej2 * uz
+    gx, gy, gz = rot_apply(R, 2.0 * wx, 2.0 * wy, 2.0 * wz)
+    return (ei0 * x * x + ei1 * y * y + ei2 * z * z, 2.0 * ei0 * x, 2.0 * ei1 * y,
+            2.0 * ei2 * z, ux * wx + uy * wy + uz * wz, gx, gy, gz)
 
 
 @jit
@@ -497,7 +610,7 @@ def surface_along(X, nx, ny, nz, O, R, semi, n1, n2, oct_code, tol, max_iter):
     return False, s
 
 
-@jit
+@jit(inline="always")
 def overlap_at(X, G, gi, gj, Oi, Ri, semi_i, n1i, n2i, Oj, Rj, semi_j, n1j, n2j):
     """Normal and overlap at a midway point X, from a vector G along grad g_i(X) and the gauges
     gi = g_i(X), gj = g_j(X) (the last evaluation of ``midway_solve``, or ``contact_at``'s).
@@ -537,7 +650,7 @@ def overlap_at(X, G, gi, gj, Oi, Ri, semi_i, n1i, n2i, Oj, Rj, semi_j, n1j, n2j)
     return finite(overlap), overlap, nx, ny, nz
 
 
-@jit
+@jit(inline="always")
 def contact_at(solved, X, G, gi, gj, Oi, Ri, semi_i, n1i, n2i, Oj, Rj, semi_j, n1j, n2j):
     """Normal and overlap of a touching pair at its midway point X (``overlap_at``): from the
     solve's last evaluation (G, gi, gj) when ``solved`` by ``midway_solve``, else from the two
@@ -583,7 +696,7 @@ def separation_at(X, Oi, Ri, semi_i, n1i, n2i, Oj, Rj, semi_j, n1j, n2j):
                        semi_j, n1j, n2j)
 
 
-@jit
+@jit(inline="always")
 def contact_sq(Oi, Ri, semi_i, n1i, n2i, Oj, Rj, semi_j, n1j, n2j, warm, Xw, muw, tol,
                max_iter):
     """Contact of two symmetric superquadrics (classes ELLIPSOID and SQ): one body each, no

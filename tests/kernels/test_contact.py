@@ -273,3 +273,45 @@ def test_body_box_certificate_agrees_with_sampled_boxes():
         assert sep == apart
         found += sep
     assert 30 < found < 270
+
+
+def test_quadratic_solve_agrees_with_the_general_solve():
+    """The midway solve of two quadratic pieces in body i's frame (``_quadratic_midway``, used
+    for ellipsoids and the octants of poly-ellipsoids) against the general solve in the world
+    frame (``_general_midway``, whose n = 2 pieces go through ``_q_world``'s quadratic form):
+    same point, multiplier and gauges from cold starts at the segment point, for well-shaped
+    and sliver octants (the hemisphere's 1/600 rim)."""
+    from polysq_cli.kernels.geom_sq import (CONVERGED, _general_midway, _quadratic_midway,
+                                            piece_axes, segment_guess)
+    rng = make_rng("quadratic solve")
+    pieces = [(0.5, 0.4, 0.3), (0.3, 0.3, 0.3), (0.5, 0.5, 0.5 / 600.0), (0.2, 0.6, 0.35)]
+    both = 0
+    for trial in range(200):
+        si = tuple(float(v) for v in np.repeat(pieces[trial % 4], 2))
+        sj = tuple(float(v) for v in np.repeat(pieces[(trial // 4) % 4], 2))
+        Ri = tuple(random_rotation(rng)[1].ravel())
+        Rj = tuple(random_rotation(rng)[1].ravel())
+        u = rng.normal(size=3)
+        Oi = (0.0, 0.0, 0.0)
+        Oj = tuple(float(v) for v in u / np.linalg.norm(u) * rng.uniform(0.2, 0.9))
+        X0 = segment_guess(Oi, Ri, si, 2.0, 2.0, Oj, Rj, sj, 2.0, 2.0)
+        a = _quadratic_midway(Oi, Ri, *piece_axes(0.0, 0.0, 0.0, si, 0), Oj, Rj,
+                              *piece_axes(0.0, 0.0, 0.0, sj, 0), X0, -1.0, 1e-10, 50)
+        b = _general_midway(Oi, Ri, si, 2.0, 2.0, 0, Oj, Rj, sj, 2.0, 2.0, 0, X0, -1.0, 1e-10,
+                            50)
+        sliver = 2 in (trial % 4, (trial // 4) % 4)
+        if not sliver:
+            assert a[0] == CONVERGED and b[0] == CONVERGED, (trial, a[0], b[0])
+        if a[0] != CONVERGED or b[0] != CONVERGED:
+            # A cold start on the sliver can need more than 50 iterations (the contact kernels
+            # then go on to the rescue); both solves must then fail alike.
+            assert a[0] == b[0], (trial, a[0], b[0])
+            continue
+        both += 1
+        assert np.allclose(a[1], b[1], rtol=0.0, atol=1e-9), trial
+        assert math.isclose(a[2], b[2], rel_tol=1e-7), trial
+        assert math.isclose(a[3], b[3], rel_tol=1e-9) and math.isclose(a[6], b[6], rel_tol=1e-9)
+        ga, gb = np.array(a[5]), np.array(b[5])
+        assert np.allclose(ga / np.linalg.norm(ga), gb / np.linalg.norm(gb), atol=1e-8), trial
+        assert abs(a[4] - b[4]) <= 2, (trial, a[4], b[4])
+    assert both >= 180
