@@ -13,7 +13,8 @@ times on that frozen state, and ``--steps`` real steps are timed with
 ``engine.forces.advance``. "pair law" is the law and sums alone (``pair_rows`` after the
 geometry; where every pair is a sphere pair, with the sphere geometry, as in the step): the
 pairs' geometry is the difference. The state is restored after every kernel that
-changes it. The sum of the kernels is below the real step: the real step also rebuilds the
+changes it; "pairs" and "pair law" run once per repetition (median), each from the pair
+history of one step before, as a real step sees it. The sum of the kernels is below the real step: the real step also rebuilds the
 neighbour lists now and then, returns to Python between calls, and its kernels evict each
 other's data from the caches, which a kernel repeated on one state does not see.
 
@@ -146,6 +147,8 @@ def settled_bed(shape: str):
 
 def parts(scene, reps: int, steps: int) -> list[tuple[str, float]]:
     """(kernel, µs per call) of one force evaluation, then the real step."""
+    c = scene.contacts
+    before = (c.pair_i.copy(), c.pair_j.copy(), c.hist.copy())
     run = forces._Run(scene)
     run.call(1, np.inf)
     run = forces._Run(scene)
@@ -153,6 +156,12 @@ def parts(scene, reps: int, steps: int) -> list[tuple[str, float]]:
     changed = part[:4] + (run.pairs[2], run.pbuf[0], run.pbuf[1], run.pbuf[2]) + \
         tuple(run.pairs[6:9])
     saved = [a.copy() for a in changed]
+    # The pair history as it was before that step (same pair list: no rebuild in it), so
+    # that the pairs' warm starts and springs are one step old, as in a real step. The
+    # history after the step holds the solutions at this very pose, from which a Newton
+    # solve converges with no iteration at all (a pebble bed's pairs then timed 25 % fast).
+    if np.array_equal(before[0], c.pair_i) and np.array_equal(before[1], c.pair_j):
+        saved[4] = before[2]
     counts_saved = run.counts.copy()
 
     def restore():
@@ -198,6 +207,16 @@ def parts(scene, reps: int, steps: int) -> list[tuple[str, float]]:
     for name, f in kernels:
         f(1)
         restore()
+        if name in ("pairs", "pair law"):
+            # Each call from the one-step-old history (restored between calls, untimed).
+            best = []
+            for _ in range(reps):
+                t = time.perf_counter()
+                f(1)
+                best.append(time.perf_counter() - t)
+                restore()
+            out.append((name, float(np.median(best)) * 1e6))
+            continue
         t = time.perf_counter()
         f(reps)
         out.append((name, (time.perf_counter() - t) / reps * 1e6))
