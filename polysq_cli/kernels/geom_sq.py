@@ -181,6 +181,30 @@ def _descends(ix, iy, iz, jx, jy, jz, qi, qj, mu, alpha, phi):
 
 
 @jit(inline="always")
+def _first_mu(mu, ix, iy, iz, jx, jy, jz):
+    """The starting multiplier: mu0 when positive (a warm start), else |grad q_i| / |grad q_j|
+    at the starting point (1 where a gradient vanishes)."""
+    if mu > 0.0:
+        return mu
+    nj = math.sqrt(jx * jx + jy * jy + jz * jz)
+    ni = math.sqrt(ix * ix + iy * iy + iz * iz)
+    return ni / nj if nj > 0.0 and ni > 0.0 else 1.0
+
+
+@jit(inline="always")
+def _residual(ix, iy, iz, jx, jy, jz, qi, qj, mu):
+    """The midway system's residual at a point: (|r1|^2, r2, phi = |r1|^2 + r2^2, |grad q_i|^2),
+    r1 = grad q_i + mu grad q_j, r2 = q_i - q_j. A solve has converged when
+    |r1| <= tol |grad q_i| and |r2| <= tol q_i."""
+    r1x = ix + mu * jx
+    r1y = iy + mu * jy
+    r1z = iz + mu * jz
+    r2 = qi - qj
+    r1sq = r1x * r1x + r1y * r1y + r1z * r1z
+    return r1sq, r2, r1sq + r2 * r2, ix * ix + iy * iy + iz * iz
+
+
+@jit(inline="always")
 def _newton_step(ix, iy, iz, jx, jy, jz, qi, qj, mu, axx, ayy, azz, axy, axz, ayz):
     """The Newton step (dX, dmu) of the midway system at a point with gradients grad q_i,
     grad q_j, values q_i, q_j, multiplier mu and A = H_i + mu H_j (xx, yy, zz, xy, xz, yz).
@@ -291,21 +315,11 @@ def _general_midway(Oi, Ri, semi_i, n1i, n2i, oct_i, Oj, Rj, semi_j, n1j, n2j, o
                    X0, mu0, tol, max_iter):
     """``midway_solve`` for any other pair of pieces."""
     X = X0
-    mu = mu0
     qi, ix, iy, iz, ixx, iyy, izz, ixy, ixz, iyz = _q_world(X, Oi, Ri, semi_i, n1i, n2i, oct_i)
     qj, jx, jy, jz, jxx, jyy, jzz, jxy, jxz, jyz = _q_world(X, Oj, Rj, semi_j, n1j, n2j, oct_j)
-    if not mu > 0.0:
-        nj = math.sqrt(jx * jx + jy * jy + jz * jz)
-        ni = math.sqrt(ix * ix + iy * iy + iz * iz)
-        mu = ni / nj if nj > 0.0 and ni > 0.0 else 1.0
+    mu = _first_mu(mu0, ix, iy, iz, jx, jy, jz)
     for it in range(max_iter):
-        r1x = ix + mu * jx
-        r1y = iy + mu * jy
-        r1z = iz + mu * jz
-        r2 = qi - qj
-        r1sq = r1x * r1x + r1y * r1y + r1z * r1z
-        phi = r1sq + r2 * r2
-        gsq = ix * ix + iy * iy + iz * iz
+        r1sq, r2, phi, gsq = _residual(ix, iy, iz, jx, jy, jz, qi, qj, mu)
         if not (finite(phi) and finite(gsq)):
             return NOT_FINITE, X, mu, math.sqrt(abs(qi)), it, (ix, iy, iz), math.sqrt(abs(qj))
         if r1sq <= tol * tol * gsq and abs(r2) <= tol * qi:
@@ -381,24 +395,14 @@ def _quadratic_midway(Oi, Ri, ai, bi, ci, Oj, Rj, aj, bj, cj, X0, mu0, tol, max_
     myz = s10 * r20 + s11 * r21 + s12 * r22
     ox, oy, oz = rot_apply_t(Ri, Oj[0] - Oi[0], Oj[1] - Oi[1], Oj[2] - Oi[2])
     x, y, z = rot_apply_t(Ri, X0[0] - Oi[0], X0[1] - Oi[1], X0[2] - Oi[2])
-    mu = mu0
     R = (r00, r01, r02, r10, r11, r12, r20, r21, r22)
     qi, ix, iy, iz, qj, jx, jy, jz = _quadratic_pair(x, y, z, ei0, ei1, ei2, ox, oy, oz, R, ej0,
                                                       ej1, ej2)
-    if not mu > 0.0:
-        nj = math.sqrt(jx * jx + jy * jy + jz * jz)
-        ni = math.sqrt(ix * ix + iy * iy + iz * iz)
-        mu = ni / nj if nj > 0.0 and ni > 0.0 else 1.0
+    mu = _first_mu(mu0, ix, iy, iz, jx, jy, jz)
     status = MAX_ITER
     it = 0
     while True:
-        r1x = ix + mu * jx
-        r1y = iy + mu * jy
-        r1z = iz + mu * jz
-        r2 = qi - qj
-        r1sq = r1x * r1x + r1y * r1y + r1z * r1z
-        phi = r1sq + r2 * r2
-        gsq = ix * ix + iy * iy + iz * iz
+        r1sq, r2, phi, gsq = _residual(ix, iy, iz, jx, jy, jz, qi, qj, mu)
         if not (finite(phi) and finite(gsq)):
             status = NOT_FINITE
             break
