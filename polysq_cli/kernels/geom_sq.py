@@ -673,10 +673,14 @@ def no_contact(Oi, Ri, semi_i, n1i, n2i, Oj, Rj, semi_j, n1j, n2j):
     disjoint (no transcendental functions), or the plane normal to the centre line separates the
     support points. A separated pair returns no midway point, so it keeps no warm start.
 
-    Returns (separated, gap): gap > 0 is the separation proven along the centre line
-    (``support_gap``, normalised), 0 when the boxes proved it or nothing did."""
-    if bodies_separated(Oi, Ri, semi_i, Oj, Rj, semi_j):
-        return True, 0.0
+    Returns (separated, gap): gap > 0 is the separation proven (normalised): along a face
+    normal of the boxes (``bodies_separated``) or along the centre line (``support_gap``); 0
+    when only a cross axis of the boxes proved it, or nothing did. (Box-separated pairs without
+    a gap were proven apart afresh every step: 635 of the pebble bed's 7944 rows, 6 % of its
+    step.)"""
+    boxes_apart, box_gap = bodies_separated(Oi, Ri, semi_i, Oj, Rj, semi_j)
+    if boxes_apart:
+        return True, box_gap
     dx = Oj[0] - Oi[0]
     dy = Oj[1] - Oi[1]
     dz = Oj[2] - Oi[2]

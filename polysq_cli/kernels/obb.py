@@ -98,10 +98,25 @@ def centre_in_a(dx, dy, dz, R, bx, by, bz):
 
 @jit
 def bodies_separated(Oi, Ri, semi_i, Oj, Rj, semi_j):
-    """True when the boxes of the two whole bodies do not overlap (no contact possible)."""
+    """Whether the boxes of the two whole bodies do not overlap (no contact possible), with the
+    widest gap between them along a face normal of either box: (separated, gap), gap > 0 the
+    width of a slab between the boxes, and so between the bodies (a separation certificate,
+    ``geom_pairs``), 0 when only a cross axis separates them or they overlap. The face axes are
+    the first six of the 15-axis test, with the same conservative projections."""
     R, A = rel_rotation(Ri, Rj)
     dx, dy, dz = rot_apply_t(Ri, Oj[0] - Oi[0], Oj[1] - Oi[1], Oj[2] - Oi[2])
     fax, fay, faz, fa0, fa1, fa2 = body_box(semi_i)
     fbx, fby, fbz, fb0, fb1, fb2 = body_box(semi_j)
     cx, cy, cz = centre_in_a(dx, dy, dz, R, fbx, fby, fbz)
-    return not obb_overlap(cx - fax, cy - fay, cz - faz, R, A, fa0, fa1, fa2, fb0, fb1, fb2)
+    t0 = cx - fax
+    t1 = cy - fay
+    t2 = cz - faz
+    gap = max(abs(t0) - (fa0 + fb0 * A[0] + fb1 * A[1] + fb2 * A[2]),
+              abs(t1) - (fa1 + fb0 * A[3] + fb1 * A[4] + fb2 * A[5]),
+              abs(t2) - (fa2 + fb0 * A[6] + fb1 * A[7] + fb2 * A[8]),
+              abs(t0 * R[0] + t1 * R[3] + t2 * R[6]) - (fa0 * A[0] + fa1 * A[3] + fa2 * A[6] + fb0),
+              abs(t0 * R[1] + t1 * R[4] + t2 * R[7]) - (fa0 * A[1] + fa1 * A[4] + fa2 * A[7] + fb1),
+              abs(t0 * R[2] + t1 * R[5] + t2 * R[8]) - (fa0 * A[2] + fa1 * A[5] + fa2 * A[8] + fb2))
+    if gap > 0.0:
+        return True, gap
+    return not obb_overlap(t0, t1, t2, R, A, fa0, fa1, fa2, fb0, fb1, fb2), 0.0

@@ -244,17 +244,20 @@ def test_overlap_is_the_support_point_overlap_at_the_default_tolerance(name, si,
 
 def test_body_box_certificate_agrees_with_sampled_boxes():
     """bodies_separated says "disjoint" exactly when one of the 15 SAT axes, tested by brute
-    force on the eight corners of each whole-body box, separates them."""
+    force on the eight corners of each whole-body box, separates them, and its gap is the
+    widest separation along the six face normals."""
     from polysq_cli.kernels.obb import bodies_separated
     rng = make_rng("body-box")
     found = 0
+    gapped = 0
     for _ in range(300):
         si = tuple(rng.uniform(0.2, 1.0, 6))
         sj = tuple(rng.uniform(0.2, 1.0, 6))
         Ri = random_rotation(rng)[1]
         Rj = random_rotation(rng)[1]
         Oj = tuple(rng.uniform(-2.5, 2.5, 3))
-        sep = bodies_separated((0.0, 0.0, 0.0), tuple(Ri.ravel()), si, Oj, tuple(Rj.ravel()), sj)
+        sep, gap = bodies_separated((0.0, 0.0, 0.0), tuple(Ri.ravel()), si, Oj,
+                                    tuple(Rj.ravel()), sj)
 
         def corners(semi, R, O):
             xs = [semi[0], -semi[1]]
@@ -272,7 +275,14 @@ def test_body_box_certificate_agrees_with_sampled_boxes():
             for ax in axes)
         assert sep == apart
         found += sep
-    assert 30 < found < 270
+        # The gap is the widest slab between the boxes along a face normal (brute force).
+        face = [max((cj @ ax).min() - (ci @ ax).max(), (ci @ ax).min() - (cj @ ax).max())
+                for ax in axes[:6]]
+        assert gap >= 0.0 and (gap == 0.0) == (max(face) <= 0.0)
+        if gap > 0.0:
+            assert gap <= max(face) + 1e-12 and gap >= max(face) - 1e-9
+            gapped += 1
+    assert 30 < found < 270 and gapped > 20
 
 
 def test_quadratic_solve_agrees_with_the_general_solve():
