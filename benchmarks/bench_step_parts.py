@@ -14,9 +14,10 @@ times on that frozen state, and ``--steps`` real steps are timed with
 geometry; where every pair is a sphere pair, with the sphere geometry, as in the step): the
 pairs' geometry is the difference. The state is restored after every kernel that
 changes it; "pairs" and "pair law" run once per repetition (median), each from the pair
-history of one step before, as a real step sees it. The sum of the kernels is below the real step: the real step also rebuilds the
-neighbour lists now and then, returns to Python between calls, and its kernels evict each
-other's data from the caches, which a kernel repeated on one state does not see.
+history of one step before, as a real step sees it. The sum of the kernels can differ from
+the real step: the real step also rebuilds the neighbour lists now and then, returns to
+Python between calls, and its kernels evict each other's data from the caches, which a
+kernel repeated on one state does not see.
 
 Timings scatter between processes on a shared machine (up to 1.7 x here): run it more than
 once and compare the minima of runs made the same way.

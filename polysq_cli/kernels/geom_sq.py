@@ -26,7 +26,7 @@ import math
 from polysq_cli.kernels._jit import jit
 from polysq_cli.kernels.finite import finite
 from polysq_cli.kernels.obb import bodies_separated
-from polysq_cli.kernels.quat import rot_apply, rot_apply_t
+from polysq_cli.kernels.quat import rot_apply, rot_apply_t, rot_t_mul
 from polysq_cli.kernels.shapefn import (ellipsoid_q_hess, polysq_support, sq_gauge,
                                         sq_gauge_grad, sq_gauge_hess, sq_q_grad)
 
@@ -90,6 +90,22 @@ def gauge_grad_world(X, O, R, semi, n1, n2, oct_code):
     return g, gx, gy, gz
 
 
+@jit(inline="always")
+def _rotated_diagonal(R, d0, d1, d2):
+    """R diag(d) R^T for a row-major 9-tuple R: (xx, yy, zz, xy, xz, yz), the sum of
+    d_k r_k r_k^T over the columns r_k of R."""
+    r0 = R[0] * d0
+    r1 = R[1] * d1
+    r2 = R[2] * d2
+    r3 = R[3] * d0
+    r4 = R[4] * d1
+    r5 = R[5] * d2
+    return (r0 * R[0] + r1 * R[1] + r2 * R[2], r3 * R[3] + r4 * R[4] + r5 * R[5],
+            R[6] * R[6] * d0 + R[7] * R[7] * d1 + R[8] * R[8] * d2,
+            r0 * R[3] + r1 * R[4] + r2 * R[5], r0 * R[6] + r1 * R[7] + r2 * R[8],
+            r3 * R[6] + r4 * R[7] + r5 * R[8])
+
+
 @jit
 def _q_world(X, O, R, semi, n1, n2, oct_code):
     """q = g^2 with its world gradient and Hessian (xx, yy, zz, xy, xz, yz) at the world point
@@ -101,21 +117,11 @@ def _q_world(X, O, R, semi, n1, n2, oct_code):
     x, y, z = rot_apply_t(R, X[0] - O[0], X[1] - O[1], X[2] - O[2])
     a, b, c = piece_axes(x, y, z, semi, oct_code)
     if n1 == 2.0 and n2 == 2.0:
-        # q is the quadratic form (no root; shapefn.ellipsoid_q_hess), H diagonal:
-        # H_w = sum_k H_kk r_k r_k^T over the columns r_k of R.
+        # q is the quadratic form (no root; shapefn.ellipsoid_q_hess), H diagonal.
         q, lx, ly, lz, hxx, hyy, hzz = ellipsoid_q_hess(x, y, z, a, b, c)
         gx, gy, gz = rot_apply(R, lx, ly, lz)
-        r0 = R[0] * hxx
-        r1 = R[1] * hyy
-        r2 = R[2] * hzz
-        r3 = R[3] * hxx
-        r4 = R[4] * hyy
-        r5 = R[5] * hzz
-        return (q, gx, gy, gz, r0 * R[0] + r1 * R[1] + r2 * R[2],
-                r3 * R[3] + r4 * R[4] + r5 * R[5],
-                R[6] * R[6] * hxx + R[7] * R[7] * hyy + R[8] * R[8] * hzz,
-                r0 * R[3] + r1 * R[4] + r2 * R[5], r0 * R[6] + r1 * R[7] + r2 * R[8],
-                r3 * R[6] + r4 * R[7] + r5 * R[8])
+        wxx, wyy, wzz, wxy, wxz, wyz = _rotated_diagonal(R, hxx, hyy, hzz)
+        return q, gx, gy, gz, wxx, wyy, wzz, wxy, wxz, wyz
     g, lx, ly, lz, hxx, hyy, hzz, hxy, hxz, hyz = sq_gauge_hess(x, y, z, a, b, c, n1, n2)
     gx, gy, gz = rot_apply(R, lx, ly, lz)
     # H_w = R H R^T, with M = R H first.
@@ -169,17 +175,6 @@ def _q_grad_world(X, O, R, semi, n1, n2, oct_code):
     return q, gx, gy, gz
 
 
-@jit
-def _descends(ix, iy, iz, jx, jy, jz, qi, qj, mu, alpha, phi):
-    """Armijo test of the line search: |residual|^2 at the trial point (gradients, q values and
-    multiplier there) below (1 - 1e-4 alpha) phi, phi that of the start."""
-    ex = ix + mu * jx
-    ey = iy + mu * jy
-    ez = iz + mu * jz
-    e2 = qi - qj
-    return ex * ex + ey * ey + ez * ez + e2 * e2 <= (1.0 - 1e-4 * alpha) * phi
-
-
 @jit(inline="always")
 def _first_mu(mu, ix, iy, iz, jx, jy, jz):
     """The starting multiplier: mu0 when positive (a warm start), else |grad q_i| / |grad q_j|
@@ -202,6 +197,13 @@ def _residual(ix, iy, iz, jx, jy, jz, qi, qj, mu):
     r2 = qi - qj
     r1sq = r1x * r1x + r1y * r1y + r1z * r1z
     return r1sq, r2, r1sq + r2 * r2, ix * ix + iy * iy + iz * iz
+
+
+@jit
+def _descends(ix, iy, iz, jx, jy, jz, qi, qj, mu, alpha, phi):
+    """Armijo test of the line search: |residual|^2 at the trial point (gradients, q values and
+    multiplier there) below (1 - 1e-4 alpha) phi, phi that of the start."""
+    return _residual(ix, iy, iz, jx, jy, jz, qi, qj, mu)[2] <= (1.0 - 1e-4 * alpha) * phi
 
 
 @jit(inline="always")
@@ -370,32 +372,10 @@ def _quadratic_midway(Oi, Ri, ai, bi, ci, Oj, Rj, aj, bj, cj, X0, mu0, tol, max_
     ej0 = 1.0 / (aj * aj)
     ej1 = 1.0 / (bj * bj)
     ej2 = 1.0 / (cj * cj)
-    # R = R_i^T R_j (row-major R_i, R_j): R[r][c] = sum_k Ri[3k + r] Rj[3k + c].
-    r00 = Ri[0] * Rj[0] + Ri[3] * Rj[3] + Ri[6] * Rj[6]
-    r01 = Ri[0] * Rj[1] + Ri[3] * Rj[4] + Ri[6] * Rj[7]
-    r02 = Ri[0] * Rj[2] + Ri[3] * Rj[5] + Ri[6] * Rj[8]
-    r10 = Ri[1] * Rj[0] + Ri[4] * Rj[3] + Ri[7] * Rj[6]
-    r11 = Ri[1] * Rj[1] + Ri[4] * Rj[4] + Ri[7] * Rj[7]
-    r12 = Ri[1] * Rj[2] + Ri[4] * Rj[5] + Ri[7] * Rj[8]
-    r20 = Ri[2] * Rj[0] + Ri[5] * Rj[3] + Ri[8] * Rj[6]
-    r21 = Ri[2] * Rj[1] + Ri[5] * Rj[4] + Ri[8] * Rj[7]
-    r22 = Ri[2] * Rj[2] + Ri[5] * Rj[5] + Ri[8] * Rj[8]
-    # M = R D_j R^T.
-    s00 = r00 * ej0
-    s01 = r01 * ej1
-    s02 = r02 * ej2
-    s10 = r10 * ej0
-    s11 = r11 * ej1
-    s12 = r12 * ej2
-    mxx = s00 * r00 + s01 * r01 + s02 * r02
-    myy = s10 * r10 + s11 * r11 + s12 * r12
-    mzz = (r20 * r20 * ej0 + r21 * r21 * ej1 + r22 * r22 * ej2)
-    mxy = s00 * r10 + s01 * r11 + s02 * r12
-    mxz = s00 * r20 + s01 * r21 + s02 * r22
-    myz = s10 * r20 + s11 * r21 + s12 * r22
+    R = rot_t_mul(Ri, Rj)
+    mxx, myy, mzz, mxy, mxz, myz = _rotated_diagonal(R, ej0, ej1, ej2)  # M = R D_j R^T
     ox, oy, oz = rot_apply_t(Ri, Oj[0] - Oi[0], Oj[1] - Oi[1], Oj[2] - Oi[2])
     x, y, z = rot_apply_t(Ri, X0[0] - Oi[0], X0[1] - Oi[1], X0[2] - Oi[2])
-    R = (r00, r01, r02, r10, r11, r12, r20, r21, r22)
     qi, ix, iy, iz, qj, jx, jy, jz = _quadratic_pair(x, y, z, ei0, ei1, ei2, ox, oy, oz, R, ej0,
                                                       ej1, ej2)
     mu = _first_mu(mu0, ix, iy, iz, jx, jy, jz)

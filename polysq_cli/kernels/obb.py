@@ -7,7 +7,7 @@ exact certificate of no contact for bodies inside the boxes.
 """
 
 from polysq_cli.kernels._jit import jit
-from polysq_cli.kernels.quat import rot_apply, rot_apply_t
+from polysq_cli.kernels.quat import rot_apply, rot_apply_t, rot_t_mul
 
 SAT_EPS = 1e-12
 
@@ -15,15 +15,7 @@ SAT_EPS = 1e-12
 @jit
 def rel_rotation(Ri, Rj):
     """R = Ri^T Rj (row-major) and |R| + eps."""
-    r = (Ri[0] * Rj[0] + Ri[3] * Rj[3] + Ri[6] * Rj[6],
-         Ri[0] * Rj[1] + Ri[3] * Rj[4] + Ri[6] * Rj[7],
-         Ri[0] * Rj[2] + Ri[3] * Rj[5] + Ri[6] * Rj[8],
-         Ri[1] * Rj[0] + Ri[4] * Rj[3] + Ri[7] * Rj[6],
-         Ri[1] * Rj[1] + Ri[4] * Rj[4] + Ri[7] * Rj[7],
-         Ri[1] * Rj[2] + Ri[4] * Rj[5] + Ri[7] * Rj[8],
-         Ri[2] * Rj[0] + Ri[5] * Rj[3] + Ri[8] * Rj[6],
-         Ri[2] * Rj[1] + Ri[5] * Rj[4] + Ri[8] * Rj[7],
-         Ri[2] * Rj[2] + Ri[5] * Rj[5] + Ri[8] * Rj[8])
+    r = rot_t_mul(Ri, Rj)
     a = (abs(r[0]) + SAT_EPS, abs(r[1]) + SAT_EPS, abs(r[2]) + SAT_EPS,
          abs(r[3]) + SAT_EPS, abs(r[4]) + SAT_EPS, abs(r[5]) + SAT_EPS,
          abs(r[6]) + SAT_EPS, abs(r[7]) + SAT_EPS, abs(r[8]) + SAT_EPS)
@@ -31,26 +23,36 @@ def rel_rotation(Ri, Rj):
 
 
 @jit(inline="always")
+def face_gap(t0, t1, t2, R, A, ea0, ea1, ea2, eb0, eb1, eb2):
+    """The widest gap between two boxes along the six face normals, the first six axes of the
+    separating-axis test (arguments as ``obb_overlap``): > 0 is the width of a slab between
+    them."""
+    return max(abs(t0) - (ea0 + eb0 * A[0] + eb1 * A[1] + eb2 * A[2]),
+               abs(t1) - (ea1 + eb0 * A[3] + eb1 * A[4] + eb2 * A[5]),
+               abs(t2) - (ea2 + eb0 * A[6] + eb1 * A[7] + eb2 * A[8]),
+               abs(t0 * R[0] + t1 * R[3] + t2 * R[6])
+               - (ea0 * A[0] + ea1 * A[3] + ea2 * A[6] + eb0),
+               abs(t0 * R[1] + t1 * R[4] + t2 * R[7])
+               - (ea0 * A[1] + ea1 * A[4] + ea2 * A[7] + eb1),
+               abs(t0 * R[2] + t1 * R[5] + t2 * R[8])
+               - (ea0 * A[2] + ea1 * A[5] + ea2 * A[8] + eb2))
+
+
+@jit(inline="always")
 def obb_overlap(t0, t1, t2, R, A, ea0, ea1, ea2, eb0, eb1, eb2):
     """15-axis separating-axis test (PHYSICS.md §4). t = centre of B minus centre of A in A's
     frame, R = R_A^T R_B and A = |R| + eps, both row-major; e = half-extents. True if the boxes
     overlap."""
-    # Axes of A.
-    if abs(t0) > ea0 + eb0 * A[0] + eb1 * A[1] + eb2 * A[2]:
+    if face_gap(t0, t1, t2, R, A, ea0, ea1, ea2, eb0, eb1, eb2) > 0.0:
         return False
-    if abs(t1) > ea1 + eb0 * A[3] + eb1 * A[4] + eb2 * A[5]:
-        return False
-    if abs(t2) > ea2 + eb0 * A[6] + eb1 * A[7] + eb2 * A[8]:
-        return False
-    # Axes of B.
-    if abs(t0 * R[0] + t1 * R[3] + t2 * R[6]) > ea0 * A[0] + ea1 * A[3] + ea2 * A[6] + eb0:
-        return False
-    if abs(t0 * R[1] + t1 * R[4] + t2 * R[7]) > ea0 * A[1] + ea1 * A[4] + ea2 * A[7] + eb1:
-        return False
-    if abs(t0 * R[2] + t1 * R[5] + t2 * R[8]) > ea0 * A[2] + ea1 * A[5] + ea2 * A[8] + eb2:
-        return False
-    # The nine cross axes A_i x B_j, unrolled (tuples indexed by a loop variable spill to
-    # memory).
+    return cross_overlap(t0, t1, t2, R, A, ea0, ea1, ea2, eb0, eb1, eb2)
+
+
+@jit(inline="always")
+def cross_overlap(t0, t1, t2, R, A, ea0, ea1, ea2, eb0, eb1, eb2):
+    """The nine cross axes A_i x B_j of the separating-axis test (arguments as
+    ``obb_overlap``): False if one of them separates the boxes."""
+    # Unrolled (tuples indexed by a loop variable spill to memory).
     if abs(t2 * R[3] - t1 * R[6]) > (ea1 * A[6] + ea2 * A[3]
                                               + eb1 * A[2] + eb2 * A[1]):
         return False
@@ -111,12 +113,7 @@ def bodies_separated(Oi, Ri, semi_i, Oj, Rj, semi_j):
     t0 = cx - fax
     t1 = cy - fay
     t2 = cz - faz
-    gap = max(abs(t0) - (fa0 + fb0 * A[0] + fb1 * A[1] + fb2 * A[2]),
-              abs(t1) - (fa1 + fb0 * A[3] + fb1 * A[4] + fb2 * A[5]),
-              abs(t2) - (fa2 + fb0 * A[6] + fb1 * A[7] + fb2 * A[8]),
-              abs(t0 * R[0] + t1 * R[3] + t2 * R[6]) - (fa0 * A[0] + fa1 * A[3] + fa2 * A[6] + fb0),
-              abs(t0 * R[1] + t1 * R[4] + t2 * R[7]) - (fa0 * A[1] + fa1 * A[4] + fa2 * A[7] + fb1),
-              abs(t0 * R[2] + t1 * R[5] + t2 * R[8]) - (fa0 * A[2] + fa1 * A[5] + fa2 * A[8] + fb2))
+    gap = face_gap(t0, t1, t2, R, A, fa0, fa1, fa2, fb0, fb1, fb2)
     if gap > 0.0:
         return True, gap
-    return not obb_overlap(t0, t1, t2, R, A, fa0, fa1, fa2, fb0, fb1, fb2), 0.0
+    return not cross_overlap(t0, t1, t2, R, A, fa0, fa1, fa2, fb0, fb1, fb2), 0.0
