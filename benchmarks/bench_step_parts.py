@@ -63,7 +63,7 @@ def _second(reps, dt, part, g):
 @numba.njit
 def _omega(reps, part):
     for _ in range(reps):
-        stepper.angular_velocity(part[2], part[3], part[8], part[6])
+        stepper.angular_velocity(part[2], part[3], part[8], part[6], part[13])
 
 
 @numba.njit
@@ -107,7 +107,7 @@ def _pair_law(reps, part, shp, pose, pairs, pscr, params, dt):
     fused = pairs[4][1] == pairs[4][4]
     for _ in range(reps):
         pair_rows(fused, pairs[5], pairs[0], pairs[1], pose[0], shape_id, shp[1], touch, overlap,
-                  normal, point, iters, pos, vel, omega, quat, mass, inertia, r_eq, material_id,
+                  normal, point, iters, pos, vel, omega, mass, part[13], r_eq, material_id,
                   params, pairs[2], dt, ft, tt, sf, st, ps, lb)
 
 

@@ -199,8 +199,11 @@ class _Run:
         if scene.origin is None or scene.origin.shape[0] != n:
             scene.origin = np.zeros((n, 3))
             scene.rot = np.zeros((n, 9))
+        # The world inverse inertia tensors, written with omega at each evaluation (kernels.
+        # integrate.angular_velocity) for the law's contact-point masses.
         self.part = (p.pos, p.vel, p.quat, p.angmom, p.force, p.torque, p.omega, p.mass,
-                     p.inertia, p.r_eq, p.material_id, p.shape_id, self.active)
+                     p.inertia, p.r_eq, p.material_id, p.shape_id, self.active,
+                     np.zeros((n, 6)))
         sh = scene.shapes
         self.shp = (np.ascontiguousarray(sh.shape_class, np.int64), sh.semi_axes, sh.blockiness,
                     sh.r_bound, sh.centroid, sh.q_principal)

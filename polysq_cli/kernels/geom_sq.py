@@ -26,7 +26,7 @@ import math
 from polysq_cli.kernels._jit import jit
 from polysq_cli.kernels.finite import finite
 from polysq_cli.kernels.obb import bodies_separated
-from polysq_cli.kernels.quat import rot_apply, rot_apply_t, rot_t_mul
+from polysq_cli.kernels.quat import rot_apply, rot_apply_t, rot_diagonal, rot_t_mul
 from polysq_cli.kernels.shapefn import (ellipsoid_q_hess, polysq_support, sq_gauge,
                                         sq_gauge_grad, sq_gauge_hess, sq_q_grad)
 
@@ -90,22 +90,6 @@ def gauge_grad_world(X, O, R, semi, n1, n2, oct_code):
     return g, gx, gy, gz
 
 
-@jit(inline="always")
-def _rotated_diagonal(R, d0, d1, d2):
-    """R diag(d) R^T for a row-major 9-tuple R: (xx, yy, zz, xy, xz, yz), the sum of
-    d_k r_k r_k^T over the columns r_k of R."""
-    r0 = R[0] * d0
-    r1 = R[1] * d1
-    r2 = R[2] * d2
-    r3 = R[3] * d0
-    r4 = R[4] * d1
-    r5 = R[5] * d2
-    return (r0 * R[0] + r1 * R[1] + r2 * R[2], r3 * R[3] + r4 * R[4] + r5 * R[5],
-            R[6] * R[6] * d0 + R[7] * R[7] * d1 + R[8] * R[8] * d2,
-            r0 * R[3] + r1 * R[4] + r2 * R[5], r0 * R[6] + r1 * R[7] + r2 * R[8],
-            r3 * R[6] + r4 * R[7] + r5 * R[8])
-
-
 @jit
 def _q_world(X, O, R, semi, n1, n2, oct_code):
     """q = g^2 with its world gradient and Hessian (xx, yy, zz, xy, xz, yz) at the world point
@@ -120,7 +104,7 @@ def _q_world(X, O, R, semi, n1, n2, oct_code):
         # q is the quadratic form (no root; shapefn.ellipsoid_q_hess), H diagonal.
         q, lx, ly, lz, hxx, hyy, hzz = ellipsoid_q_hess(x, y, z, a, b, c)
         gx, gy, gz = rot_apply(R, lx, ly, lz)
-        wxx, wyy, wzz, wxy, wxz, wyz = _rotated_diagonal(R, hxx, hyy, hzz)
+        wxx, wyy, wzz, wxy, wxz, wyz = rot_diagonal(R, hxx, hyy, hzz)
         return q, gx, gy, gz, wxx, wyy, wzz, wxy, wxz, wyz
     g, lx, ly, lz, hxx, hyy, hzz, hxy, hxz, hyz = sq_gauge_hess(x, y, z, a, b, c, n1, n2)
     gx, gy, gz = rot_apply(R, lx, ly, lz)
@@ -373,7 +357,7 @@ def _quadratic_midway(Oi, Ri, ai, bi, ci, Oj, Rj, aj, bj, cj, X0, mu0, tol, max_
     ej1 = 1.0 / (bj * bj)
     ej2 = 1.0 / (cj * cj)
     R = rot_t_mul(Ri, Rj)
-    mxx, myy, mzz, mxy, mxz, myz = _rotated_diagonal(R, ej0, ej1, ej2)  # M = R D_j R^T
+    mxx, myy, mzz, mxy, mxz, myz = rot_diagonal(R, ej0, ej1, ej2)  # M = R D_j R^T
     ox, oy, oz = rot_apply_t(Ri, Oj[0] - Oi[0], Oj[1] - Oi[1], Oj[2] - Oi[2])
     x, y, z = rot_apply_t(Ri, X0[0] - Oi[0], X0[1] - Oi[1], X0[2] - Oi[2])
     qi, ix, iy, iz, qj, jx, jy, jz = _quadratic_pair(x, y, z, ei0, ei1, ei2, ox, oy, oz, R, ej0,

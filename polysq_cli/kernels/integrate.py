@@ -29,7 +29,7 @@ import numba
 
 from polysq_cli.kernels._jit import jit
 from polysq_cli.kernels.quat import (equal_moments, quat_mul, quat_normalize, quat_to_rot, rot_apply,
-                                    rot_apply_t)
+                                    rot_apply_t, rot_diagonal)
 
 
 @jit(inline="always")
@@ -159,7 +159,8 @@ def isotropic_rotate(dt, qw, qx, qy, qz, lx, ly, lz, i_iso):
 
 @jit(inline="always")
 def body_angular_velocity(qw, qx, qy, qz, lx, ly, lz, i1, i2, i3):
-    """World angular velocity omega = A_P (L_b / I) with L_b = A_P^T L.
+    """World angular velocity omega = A_P (L_b / I) with L_b = A_P^T L, and the world inverse
+    inertia tensor W = A_P diag(1 / I) A_P^T (omega = W L).
 
     Parameters
     ----------
@@ -172,14 +173,16 @@ def body_angular_velocity(qw, qx, qy, qz, lx, ly, lz, i1, i2, i3):
 
     Returns
     -------
-    (wx, wy, wz) : tuple of float
-        Angular velocity, world frame, rad/s.
+    ((wx, wy, wz), (Wxx, Wyy, Wzz, Wxy, Wxz, Wyz)) : tuples of float
+        Angular velocity, world frame, rad/s; W, 1/(kg m^2), world frame.
     """
     if equal_moments(i1, i2, i3):
-        return lx / i1, ly / i1, lz / i1
+        inv = 1.0 / i1
+        return (lx / i1, ly / i1, lz / i1), (inv, inv, inv, 0.0, 0.0, 0.0)
     A = quat_to_rot(qw, qx, qy, qz)
     bx, by, bz = rot_apply_t(A, lx, ly, lz)
-    return rot_apply(A, bx / i1, by / i2, bz / i3)
+    return (rot_apply(A, bx / i1, by / i2, bz / i3),
+            rot_diagonal(A, 1.0 / i1, 1.0 / i2, 1.0 / i3))
 
 
 @jit(inline="always")
@@ -302,8 +305,11 @@ def integrate_second_half(dt, vel, angmom, force, torque, mass, active, gravity)
 
 
 @jit(parallel=True)
-def angular_velocity(quat, angmom, inertia, omega):
-    """World angular velocity of every particle, omega = A_P (L_b / I), L_b = A_P^T L.
+def angular_velocity(quat, angmom, inertia, omega, inv_inertia):
+    """World angular velocity omega = A_P (L_b / I), L_b = A_P^T L, of every particle, and its
+    world inverse inertia tensor W = A_P diag(1 / I) A_P^T (``body_angular_velocity``), which
+    the law's contact-point mass takes (one product per contact and body instead of a rotation
+    of the quaternion's matrix).
 
     Parameters
     ----------
@@ -315,14 +321,17 @@ def angular_velocity(quat, angmom, inertia, omega):
         Principal moments about e_1, e_2, e_3, kg m^2, > 0, any order.
     omega : (N, 3) float64, written
         Angular velocity, world frame, rad/s (every row, active or not).
+    inv_inertia : (N, 6) float64, written
+        W (xx, yy, zz, xy, xz, yz), 1/(kg m^2), world frame (every row).
     """
     for k in numba.prange(quat.shape[0]):
-        wx, wy, wz = body_angular_velocity(quat[k, 0], quat[k, 1], quat[k, 2], quat[k, 3],
-                                           angmom[k, 0], angmom[k, 1], angmom[k, 2],
-                                           inertia[k, 0], inertia[k, 1], inertia[k, 2])
-        omega[k, 0] = wx
-        omega[k, 1] = wy
-        omega[k, 2] = wz
+        w, W = body_angular_velocity(quat[k, 0], quat[k, 1], quat[k, 2], quat[k, 3],
+                                     angmom[k, 0], angmom[k, 1], angmom[k, 2], inertia[k, 0],
+                                     inertia[k, 1], inertia[k, 2])
+        for m in range(3):
+            omega[k, m] = w[m]
+        for m in range(6):
+            inv_inertia[k, m] = W[m]
 
 
 @jit

@@ -372,10 +372,12 @@ def _block_slot(blk, t, k, delta, nx, ny, nz, vx, vy, vz, m_eff, m_damp, r_eff, 
 
 
 @jit(inline="always")
-def block_gather(blk, t, k, i, j, delta, nx, ny, nz, px, py, pz, pos, vel, omega, quat, mass,
-                 inertia, r_eq, material_id, pair_params, hist):
+def block_gather(blk, t, k, i, j, delta, nx, ny, nz, px, py, pz, pos, vel, omega, mass,
+                 inv_inertia, r_eq, material_id, pair_params, hist):
     """Slot t of a block: the inputs of touching particle-particle row k (overlap delta > 0,
-    normal n from i to j, contact point p), as ``law_hertz_mindlin`` takes them."""
+    normal n from i to j, contact point p), as ``law_hertz_mindlin`` takes them; the
+    contact-point mass from the world inverse inertia tensors (``integrate.angular_velocity``),
+    where the reference law rotates into the principal frames."""
     vix, viy, viz = _point_velocity(vel, omega, pos, i, px, py, pz)
     vjx, vjy, vjz = _point_velocity(vel, omega, pos, j, px, py, pz)
     ri = r_eq[i]
@@ -386,8 +388,8 @@ def block_gather(blk, t, k, i, j, delta, nx, ny, nz, px, py, pz, pos, vel, omega
     m_red = mi * mj / (mi + mj)
     m_damp = m_red
     if params[7]:  # P_CONTACT_MASS
-        m_damp = 1.0 / (_body_point_mass(pos, quat, inertia, mass, i, px, py, pz, nx, ny, nz)
-                        + _body_point_mass(pos, quat, inertia, mass, j, px, py, pz, nx, ny, nz))
+        m_damp = 1.0 / (_world_point_mass(pos, inv_inertia, mass, i, px, py, pz, nx, ny, nz)
+                        + _world_point_mass(pos, inv_inertia, mass, j, px, py, pz, nx, ny, nz))
     _block_slot(blk, t, k, delta, nx, ny, nz, vjx - vix, vjy - viy, vjz - viz, m_red, m_damp,
                 ri * rj / (ri + rj), params, px, py, pz, hist)
 
@@ -416,8 +418,8 @@ def block_gather_sphere(blk, t, k, i, j, delta, nx, ny, nz, li, lj, vel, omega, 
 
 
 @jit(inline="always")
-def block_gather_wall(blk, t, k, p, w, delta, nx, ny, nz, px, py, pz, pos, vel, omega, quat,
-                      mass, inertia, r_eq, material_id, wall_vel, wall_material, pair_params,
+def block_gather_wall(blk, t, k, p, w, delta, nx, ny, nz, px, py, pz, pos, vel, omega, mass,
+                      inv_inertia, r_eq, material_id, wall_vel, wall_material, pair_params,
                       hist):
     """Slot t of a block: the inputs of touching particle-wall row k (particle p, wall w; normal
     from the wall into the particle), as ``law_hertz_mindlin_wall`` takes them."""
@@ -425,7 +427,7 @@ def block_gather_wall(blk, t, k, p, w, delta, nx, ny, nz, px, py, pz, pos, vel, 
     params = _params(pair_params, wall_material[w], material_id[p])
     m_damp = mass[p]
     if params[7]:  # P_CONTACT_MASS
-        m_damp = 1.0 / _body_point_mass(pos, quat, inertia, mass, p, px, py, pz, nx, ny, nz)
+        m_damp = 1.0 / _world_point_mass(pos, inv_inertia, mass, p, px, py, pz, nx, ny, nz)
     _block_slot(blk, t, k, delta, nx, ny, nz, vjx - wall_vel[w, 0], vjy - wall_vel[w, 1],
                 vjz - wall_vel[w, 2], mass[p], m_damp, r_eq[p], params, px, py, pz, hist)
 
@@ -606,6 +608,22 @@ def _body_point_mass(pos, quat, inertia, mass, k, px, py, pz, nx, ny, nz):
     return contact_point_mass(px - pos[k, 0], py - pos[k, 1], pz - pos[k, 2], nx, ny, nz,
                               mass[k], inertia[k, 0], inertia[k, 1], inertia[k, 2], quat[k, 0],
                               quat[k, 1], quat[k, 2], quat[k, 3])
+
+
+@jit(inline="always")
+def _world_point_mass(pos, inv_inertia, mass, k, px, py, pz, nx, ny, nz):
+    """``contact_point_mass`` of body k from its world inverse inertia tensor W (xx, yy, zz,
+    xy, xz, yz): 1/m + c . W c with c = (p - x_k) x n. No rotation and no branch: a lever arm
+    through the mass centre (spheres) gives c = 0 up to round-off."""
+    cx, cy, cz = _cross(px - pos[k, 0], py - pos[k, 1], pz - pos[k, 2], nx, ny, nz)
+    wxx = inv_inertia[k, 0]
+    wyy = inv_inertia[k, 1]
+    wzz = inv_inertia[k, 2]
+    wxy = inv_inertia[k, 3]
+    wxz = inv_inertia[k, 4]
+    wyz = inv_inertia[k, 5]
+    return (1.0 / mass[k] + cx * (wxx * cx + wxy * cy + wxz * cz)
+            + cy * (wxy * cx + wyy * cy + wyz * cz) + cz * (wxz * cx + wyz * cy + wzz * cz))
 
 
 @jit

@@ -177,7 +177,7 @@ def _sphere_half(a, b, rows, pair_i, pair_j, origin, shape_id, semi_axes, touch,
 
 @jit
 def _general_half(a, b, rows, pair_i, pair_j, touch, overlap, normal, point, iters, pos, vel,
-                  omega, quat, mass, inertia, r_eq, material_id, pair_params, hist, dt,
+                  omega, mass, inv_inertia, r_eq, material_id, pair_params, hist, dt,
                   force_total, torque_total, blk, part_stats, q):
     """rows[a:b] after their geometry, in order into force_total / torque_total; its
     counters into part_stats[q]."""
@@ -202,8 +202,8 @@ def _general_half(a, b, rows, pair_i, pair_j, touch, overlap, normal, point, ite
             clear_springs(k, hist)
             continue
         block_gather(blk, cnt, k, i, j, delta, normal[k, 0], normal[k, 1], normal[k, 2],
-                     point[k, 0], point[k, 1], point[k, 2], pos, vel, omega, quat, mass,
-                     inertia, r_eq, material_id, pair_params, hist)
+                     point[k, 0], point[k, 1], point[k, 2], pos, vel, omega, mass,
+                     inv_inertia, r_eq, material_id, pair_params, hist)
         cnt += 1
         if cnt == LAW_BLOCK:
             sliding += _flush(blk, cnt, pair_i, pair_j, pos, omega, r_eq, hist, dt,
@@ -217,7 +217,7 @@ def _general_half(a, b, rows, pair_i, pair_j, touch, overlap, normal, point, ite
 
 @jit
 def _half(a, b, fused, rows, pair_i, pair_j, origin, shape_id, semi_axes, touch, overlap,
-          normal, point, iters, pos, vel, omega, quat, mass, inertia, r_eq, material_id,
+          normal, point, iters, pos, vel, omega, mass, inv_inertia, r_eq, material_id,
           pair_params, hist, dt, force_total, torque_total, blk, part_stats, q):
     """rows[a:b] into force_total / torque_total, by the sphere pass or the general one."""
     if fused:
@@ -226,13 +226,13 @@ def _half(a, b, fused, rows, pair_i, pair_j, origin, shape_id, semi_axes, touch,
                      blk, part_stats, q)
     else:
         _general_half(a, b, rows, pair_i, pair_j, touch, overlap, normal, point, iters, pos,
-                      vel, omega, quat, mass, inertia, r_eq, material_id, pair_params, hist, dt,
+                      vel, omega, mass, inv_inertia, r_eq, material_id, pair_params, hist, dt,
                       force_total, torque_total, blk, part_stats, q)
 
 
 @jit(parallel=True)
 def pair_rows(fused, rows, pair_i, pair_j, origin, shape_id, semi_axes, touch, overlap, normal,
-              point, iters, pos, vel, omega, quat, mass, inertia, r_eq, material_id,
+              point, iters, pos, vel, omega, mass, inv_inertia, r_eq, material_id,
               pair_params, hist, dt, force_total, torque_total, spare_force, spare_torque,
               part_stats, law_block):
     """Law and sums of every row of ``rows`` (module docstring).
@@ -245,8 +245,9 @@ def pair_rows(fused, rows, pair_i, pair_j, origin, shape_id, semi_axes, touch, o
     semi_axes : (S, 6) (column 0 a sphere's radius, m): the fused geometry's.
     touch, overlap, normal, point, iters : the geometry of each row (geom_pairs): read, or,
     fused, touch read and written (module docstring) and the others left alone.
-    pos, vel, omega, quat, mass, inertia, r_eq, material_id, pair_params, hist, dt : as in
-    ``law_hertz_mindlin``.
+    pos, vel, omega, mass, r_eq, material_id, pair_params, hist, dt : as in
+    ``law_hertz_mindlin``; inv_inertia : (N, 6) world inverse inertia tensors
+    (``integrate.angular_velocity``).
     force_total, torque_total : (N, 3), accumulated into (not cleared).
     spare_force, spare_torque : (>= N, 3) scratch. part_stats : (2, N_PART_STATS) scratch.
     law_block : (2, B_COLUMNS * LAW_BLOCK) scratch, a block of contacts per half.
@@ -261,14 +262,14 @@ def pair_rows(fused, rows, pair_i, pair_j, origin, shape_id, semi_axes, touch, o
     for q in numba.prange(2):
         if q == 0:
             _half(0, split, fused, rows, pair_i, pair_j, origin, shape_id, semi_axes, touch,
-                  overlap, normal, point, iters, pos, vel, omega, quat, mass, inertia,
+                  overlap, normal, point, iters, pos, vel, omega, mass, inv_inertia,
                   r_eq, material_id, pair_params, hist, dt, force_total, torque_total,
                   law_block[0], part_stats, 0)
         else:
             spare_force[:n, :] = 0.0
             spare_torque[:n, :] = 0.0
             _half(split, rows.shape[0], fused, rows, pair_i, pair_j, origin, shape_id, semi_axes,
-                  touch, overlap, normal, point, iters, pos, vel, omega, quat, mass, inertia,
+                  touch, overlap, normal, point, iters, pos, vel, omega, mass, inv_inertia,
                   r_eq, material_id, pair_params, hist, dt, spare_force, spare_torque,
                   law_block[1], part_stats, 1)
     for p in numba.prange(n):
@@ -303,8 +304,8 @@ def _flush_walls(blk, cnt, wall_p, wall_w, pos, omega, r_eq, hist, dt, force_tot
 
 
 @jit
-def _wall_range(a, b, wall_p, wall_w, overlap, normal, point, pos, vel, omega, quat, mass,
-                inertia, r_eq, material_id, wall_vel, wall_material, pair_params, hist, dt,
+def _wall_range(a, b, wall_p, wall_w, overlap, normal, point, pos, vel, omega, mass,
+                inv_inertia, r_eq, material_id, wall_vel, wall_material, pair_params, hist, dt,
                 force_total, torque_total, wall_total, blk):
     """Rows a .. b - 1 of ``wall_rows`` in order; returns the number sliding."""
     sliding = 0
@@ -315,7 +316,7 @@ def _wall_range(a, b, wall_p, wall_w, overlap, normal, point, pos, vel, omega, q
             continue
         block_gather_wall(blk, cnt, r, np.uint64(wall_p[r]), np.uint64(wall_w[r]), overlap[r],
                           normal[r, 0], normal[r, 1], normal[r, 2], point[r, 0], point[r, 1],
-                          point[r, 2], pos, vel, omega, quat, mass, inertia, r_eq, material_id,
+                          point[r, 2], pos, vel, omega, mass, inv_inertia, r_eq, material_id,
                           wall_vel, wall_material, pair_params, hist)
         cnt += 1
         if cnt == LAW_BLOCK:
@@ -329,7 +330,7 @@ def _wall_range(a, b, wall_p, wall_w, overlap, normal, point, pos, vel, omega, q
 
 
 @jit(parallel=True)
-def wall_rows(k, wall_p, wall_w, overlap, normal, point, pos, vel, omega, quat, mass, inertia,
+def wall_rows(k, wall_p, wall_w, overlap, normal, point, pos, vel, omega, mass, inv_inertia,
               r_eq, material_id, wall_vel, wall_material, pair_params, hist, dt, force_total,
               torque_total, wall_total, law_block):
     """Law and sums of the first k particle-wall rows (module docstring), in two halves split
@@ -338,7 +339,8 @@ def wall_rows(k, wall_p, wall_w, overlap, normal, point, pos, vel, omega, quat, 
 
     wall_p, wall_w : (>= k,) int64 particle and wall of each row, rows grouped by particle.
     overlap (m), normal (unit, from the wall into the particle), point (m): the rows' geometry.
-    pos ... pair_params, dt: as in ``law_hertz_mindlin_wall``; hist : (>= k, N_HIST), the rows'
+    pos ... pair_params, dt: as in ``law_hertz_mindlin_wall`` (inv_inertia : (N, 6), as in
+    ``pair_rows``); hist : (>= k, N_HIST), the rows'
     history, springs read and written. force_total, torque_total : (N, 3), accumulated into.
     wall_total : (2, W, 3): [0] the walls' loads, accumulated into; [1] scratch. law_block :
     (2, B_COLUMNS * LAW_BLOCK) scratch. Returns the number sliding."""
@@ -349,13 +351,13 @@ def wall_rows(k, wall_p, wall_w, overlap, normal, point, pos, vel, omega, quat, 
     for q in numba.prange(2):
         if q == 0:
             sliding += _wall_range(0, split, wall_p, wall_w, overlap, normal, point, pos, vel,
-                                   omega, quat, mass, inertia, r_eq, material_id, wall_vel,
+                                   omega, mass, inv_inertia, r_eq, material_id, wall_vel,
                                    wall_material, pair_params, hist, dt, force_total,
                                    torque_total, wall_total[0], law_block[0])
         else:
             wall_total[1, :, :] = 0.0
             sliding += _wall_range(split, k, wall_p, wall_w, overlap, normal, point, pos, vel,
-                                   omega, quat, mass, inertia, r_eq, material_id, wall_vel,
+                                   omega, mass, inv_inertia, r_eq, material_id, wall_vel,
                                    wall_material, pair_params, hist, dt, force_total,
                                    torque_total, wall_total[1], law_block[1])
     for w in range(wall_total.shape[1]):

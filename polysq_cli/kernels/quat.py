@@ -67,6 +67,22 @@ def rot_mul_t(A, B):
             A[6] * B[6] + A[7] * B[7] + A[8] * B[8])
 
 
+@jit(inline="always")
+def rot_diagonal(R, d0, d1, d2):
+    """R diag(d) R^T for a row-major 9-tuple R: (xx, yy, zz, xy, xz, yz), the sum of
+    d_k r_k r_k^T over the columns r_k of R."""
+    r0 = R[0] * d0
+    r1 = R[1] * d1
+    r2 = R[2] * d2
+    r3 = R[3] * d0
+    r4 = R[4] * d1
+    r5 = R[5] * d2
+    return (r0 * R[0] + r1 * R[1] + r2 * R[2], r3 * R[3] + r4 * R[4] + r5 * R[5],
+            R[6] * R[6] * d0 + R[7] * R[7] * d1 + R[8] * R[8] * d2,
+            r0 * R[3] + r1 * R[4] + r2 * R[5], r0 * R[6] + r1 * R[7] + r2 * R[8],
+            r3 * R[6] + r4 * R[7] + r5 * R[8])
+
+
 @jit
 def quat_mul(aw, ax, ay, az, bw, bx, by, bz):
     """Hamilton product a * b."""

@@ -139,7 +139,7 @@ def _pairs(part, shp, pose, pairs, pscr, pair_params, tol, max_iter, dt, stats, 
     halves (kernels.pair_rows; sphere pairs only: the geometry too), with the counters of the
     evaluation."""
     pos, vel, quat, angmom, force_total, torque_total, omega, mass, inertia, r_eq, material_id, \
-        shape_id, active = part
+        shape_id, active, inv_inertia = part
     origin, rot = pose
     semi_axes, blockiness, r_bound = shp[1], shp[2], shp[3]
     pair_i, pair_j, hist, class_rows, class_start, law_rows, path, path_origin, path_rot = pairs
@@ -169,7 +169,7 @@ def _pairs(part, shp, pose, pairs, pscr, pair_params, tol, max_iter, dt, stats, 
     stats[S_FAILURES] += failures
     c, n_iter, sliding, best, worst = pair_rows(
         fused, law_rows, pair_i, pair_j, origin, shape_id, semi_axes, touch, overlap, normal,
-        point, iters, pos, vel, omega, quat, mass, inertia, r_eq, material_id, pair_params, hist,
+        point, iters, pos, vel, omega, mass, inv_inertia, r_eq, material_id, pair_params, hist,
         dt, force_total, torque_total, spare_force, spare_torque, part_stats, law_block)
     if worst >= 0:
         _note(stats, fstats, best, pair_i[worst], pair_j[worst], WORST_PAIR, -1)
@@ -183,7 +183,7 @@ def _planes(part, planes, pbuf, counts, k, pair_params, dt, stats, fstats, law_b
     """Law and reduction of the ``k`` plane contacts in the ``new`` buffers, history carried
     from the previous step's list (both sorted by (particle, plane))."""
     pos, vel, quat, angmom, force_total, torque_total, omega, mass, inertia, r_eq, material_id, \
-        shape_id, active = part
+        shape_id, active, inv_inertia = part
     pl_point, pl_normal, pl_active, pl_material, pl_velocity = planes
     old_p, old_w, old_hist, new_p, new_w, new_ov, new_pt, new_hist, new_nrm, plane_total = pbuf
     n_old = counts[0]
@@ -194,8 +194,8 @@ def _planes(part, planes, pbuf, counts, k, pair_params, dt, stats, fstats, law_b
         for d in range(3):
             new_nrm[r, d] = pl_normal[w, d]
     plane_total[0, :, :] = 0.0
-    stats[S_SLIDING] += wall_rows(k, new_p, new_w, new_ov, new_nrm, new_pt, pos, vel, omega, quat,
-                                  mass, inertia, r_eq, material_id, pl_velocity, pl_material,
+    stats[S_SLIDING] += wall_rows(k, new_p, new_w, new_ov, new_nrm, new_pt, pos, vel, omega,
+                                  mass, inv_inertia, r_eq, material_id, pl_velocity, pl_material,
                                   pair_params, new_hist, dt, force_total, torque_total,
                                   plane_total, law_block)
     stats[S_WALL_CONTACTS] += k
@@ -214,7 +214,7 @@ def _mesh(part, mesh, mbuf, counts, k, pair_params, dt, stats, fstats, law_block
     """Law and reduction of the ``k`` mesh contacts in geom_mesh's outputs: sorted by
     (particle, feature key), history carried per (particle, feature) from the last step."""
     pos, vel, quat, angmom, force_total, torque_total, omega, mass, inertia, r_eq, material_id, \
-        shape_id, active = part
+        shape_id, active, inv_inertia = part
     wall_id, wall_vel, wall_material = mesh[14], mesh[15], mesh[16]
     (face, slot, n_failed, out_particle, out_kind, out_feature, out_triangle, out_overlap,
      out_normal, out_point, order, old_p, old_key, old_hist, new_p, new_key, new_w, new_ov,
@@ -250,8 +250,8 @@ def _mesh(part, mesh, mbuf, counts, k, pair_params, dt, stats, fstats, law_block
     carry_history(old_p[:n_old], old_key[:n_old], old_hist[:n_old], new_p[:k], new_key[:k],
                   new_hist[:k])
     wall_total[0, :, :] = 0.0
-    stats[S_SLIDING] += wall_rows(k, new_p, new_w, new_ov, new_nrm, new_pt, pos, vel, omega, quat,
-                                  mass, inertia, r_eq, material_id, wall_vel, wall_material,
+    stats[S_SLIDING] += wall_rows(k, new_p, new_w, new_ov, new_nrm, new_pt, pos, vel, omega,
+                                  mass, inv_inertia, r_eq, material_id, wall_vel, wall_material,
                                   pair_params, new_hist, dt, force_total, torque_total,
                                   wall_total, law_block)
     stats[S_WALL_CONTACTS] += k
@@ -269,9 +269,9 @@ def _evaluate(part, shp, pose, pairs, pscr, planes, pbuf, mesh, mbuf, counts, bu
               pair_params, tol, max_iter, dt, stats, fstats):
     """One force evaluation at the current state; returns RUN_DONE or why it could not."""
     pos, vel, quat, angmom, force_total, torque_total, omega, mass, inertia, r_eq, material_id, \
-        shape_id, active = part
+        shape_id, active, inv_inertia = part
     origin, rot = pose
-    angular_velocity(quat, angmom, inertia, omega)
+    angular_velocity(quat, angmom, inertia, omega, inv_inertia)
     geometric_pose(pos, quat, shape_id, shp[4], shp[5], origin, rot)
     if needs_rebuild(origin, build[0], active, build[1], skin):
         return RUN_REBUILD
@@ -337,7 +337,7 @@ def run_steps(n_steps, half_done, dt, gravity, stop_ratio, part, shp, pose, pair
     stats : (N_STATS,) int64, fstats : (N_FSTATS,) float64, written (sums start from zero).
     """
     pos, vel, quat, angmom, force_total, torque_total, omega, mass, inertia, r_eq, material_id, \
-        shape_id, active = part
+        shape_id, active, inv_inertia = part
     stats[S_STEPS] = 0
     stats[S_SUM_FAILURES] = 0
     stats[S_SUM_ITERATIONS] = 0

@@ -83,6 +83,7 @@ def simulate(phi0_deg: float, variant: str = "restitution", dt: float = 1e-6,
     prime(scene)
     part = scene.particles
     rows = []
+    inv_inertia = np.empty((part.n, 6))  # angular_velocity's second output, not used here
     t_first = t_last = None
     steps = 0
     limit = int(round(2e-3 / dt))
@@ -93,11 +94,11 @@ def simulate(phi0_deg: float, variant: str = "restitution", dt: float = 1e-6,
             t_first = scene.time if t_first is None else t_first
             t_last = scene.time
         if record:
-            angular_velocity(part.quat, part.angmom, part.inertia, part.omega)
+            angular_velocity(part.quat, part.angmom, part.inertia, part.omega, inv_inertia)
             rows.append((scene.time, -R0 * part.omega[0, 1], -part.vel[0, 2], _overlap(scene)))
         if t_first is not None and not stats.wall_contacts:
             break
-    angular_velocity(part.quat, part.angmom, part.inertia, part.omega)
+    angular_velocity(part.quat, part.angmom, part.inertia, part.omega, inv_inertia)
     return ImpactResult(phi0_deg, -R0 * part.omega[0, 1], -part.vel[0, 2],
                         (t_last - t_first + dt) if t_first is not None else 0.0, steps,
                         np.array(rows).reshape(-1, 4))

@@ -333,12 +333,17 @@ def test_angular_velocity_and_energy_against_the_inertia_tensor():
     rng = np.random.default_rng(5)
     b = random_bodies(rng, 7, rng.random(7) < 0.6)
     omega = np.full((7, 3), np.nan)
-    angular_velocity(b.quat, b.angmom, b.inertia, omega)
+    inv_inertia = np.full((7, 6), np.nan)
+    angular_velocity(b.quat, b.angmom, b.inertia, omega, inv_inertia)
     e_trans = e_rot = 0.0
     for k in range(7):
         A = rot(b.quat[k])
         tensor = A @ np.diag(b.inertia[k]) @ A.T
         assert np.allclose(tensor @ omega[k], b.angmom[k], rtol=1e-13, atol=1e-14)
+        # The world inverse inertia tensor (xx, yy, zz, xy, xz, yz) against numpy's inverse.
+        inv = np.linalg.inv(tensor)
+        want = inv[[0, 1, 2, 0, 0, 1], [0, 1, 2, 1, 2, 2]]
+        assert np.allclose(inv_inertia[k], want, rtol=0.0, atol=1e-12 * np.abs(inv).max())
         if b.active[k]:
             e_trans += 0.5 * b.mass[k] * b.vel[k] @ b.vel[k]
             e_rot += 0.5 * omega[k] @ b.angmom[k]

@@ -37,7 +37,7 @@ def forces(scene) -> dict:
     active = p.status == ACTIVE
     p.force[:] = 0.0
     p.torque[:] = 0.0
-    angular_velocity(p.quat, p.angmom, p.inertia, p.omega)
+    angular_velocity(p.quat, p.angmom, p.inertia, p.omega, np.empty((n, 6)))
     if scene.origin is None or scene.origin.shape[0] != n:
         scene.origin = np.zeros((n, 3))
         scene.rot = np.zeros((n, 9))
