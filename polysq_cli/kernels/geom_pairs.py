@@ -42,6 +42,9 @@ from polysq_cli.kernels.constants import (H_MU, H_OCT, H_SEP, H_WARM, H_X0_X, H_
 from polysq_cli.kernels.geom_polysq import contact_polysq
 from polysq_cli.kernels.geom_sq import contact_sq
 from polysq_cli.kernels.quat import rot_apply, rot_apply_t
+from polysq_cli.kernels.warm_block import (Q_BLOCK, Q_COLUMNS, Q_DONE, Q_IT, Q_L, Q_MU, Q_N,
+                                           Q_OV, Q_QUEUE, Q_ROW, Q_X, Q_XL, quadratic_block,
+                                           quadratic_gather)
 
 
 @jit(inline="always")
@@ -179,17 +182,72 @@ def geom_sphere_sphere(rows, pair_i, pair_j, origin, rot, shape_id, semi_axes, b
 
 
 @jit
+def _quadratic_flush(qb, cnt, tol, max_iter, pair_i, origin, hist, touch, overlap, normal, point,
+                     status, iters):
+    """Solve a block of warm quadratic rows (``warm_block.quadratic_block``) and store the rows
+    it finished as ``_store`` would (their next warm start straight from body i's frame). The
+    others are listed in the block's Q_QUEUE column for the row path; returns their number."""
+    quadratic_block(qb, tol, max_iter)
+    queued = 0
+    for t in range(cnt):
+        lane = qb[t:]
+        k = np.uint64(np.int64(lane[Q_ROW * Q_BLOCK]))
+        if not lane[Q_DONE * Q_BLOCK] > 0.5:
+            qb[Q_QUEUE * Q_BLOCK + queued] = lane[Q_ROW * Q_BLOCK]
+            queued += 1
+            continue
+        L = lane[Q_L * Q_BLOCK]
+        i = np.uint64(pair_i[k])
+        status[k] = ST_CONVERGED
+        iters[k] = np.int64(lane[Q_IT * Q_BLOCK])
+        touch[k] = True
+        overlap[k] = lane[Q_OV * Q_BLOCK] * L
+        for d in range(3):
+            normal[k, d] = lane[(Q_N + d) * Q_BLOCK]
+            point[k, d] = origin[i, d] + lane[(Q_X + d) * Q_BLOCK] * L
+        hist[k, H_X0_X] = lane[Q_XL * Q_BLOCK] * L
+        hist[k, H_X0_Y] = lane[(Q_XL + 1) * Q_BLOCK] * L
+        hist[k, H_X0_Z] = lane[(Q_XL + 2) * Q_BLOCK] * L
+        hist[k, H_MU] = lane[Q_MU * Q_BLOCK]
+        hist[k, H_OCT] = 0.0
+        hist[k, H_WARM] = 1.0
+        hist[k, H_SEP] = 0.0  # a touching pair proves no separation (_certify's 0)
+    return queued
+
+
+@jit
 def _newton_rows(a, b, polysq, rows, pair_i, pair_j, origin, rot, shape_id, semi_axes,
                  blockiness, r_bound, path, hist, tol, max_iter, touch, overlap, normal, point,
-                 status, iters):
+                 status, iters, qb):
     """Rows rows[a:b] of a Newton class: symmetric superquadrics and ellipsoids (``contact_sq``)
     or poly-superquadrics (``polysq``: ``contact_polysq``). Returns the failed solves. (One
     serial loop per chunk of rows, so that the row helpers, which take arrays, are inlined:
     numba cannot inline them into a parallel loop, and a call with arrays costs about 7
-    arguments per array.)"""
+    arguments per array.)
+
+    Warm rows of two quadratic bodies (n1 = n2 = 2, not ``polysq``) go to the block ``qb``
+    (``warm_block``), which is solved when full and at the end; the rows it hands back come
+    through this loop again (``queued``) and take the row path."""
     failures = 0
-    for m in range(a, b):
-        k = np.uint64(rows[m])  # unsigned: no wraparound tests (kernels._jit)
+    m = a
+    cnt = 0
+    queued = 0
+    while True:
+        blockable = True
+        if queued > 0:
+            queued -= 1
+            k = np.uint64(np.int64(qb[Q_QUEUE * Q_BLOCK + queued]))
+            blockable = False
+        elif m < b:
+            k = np.uint64(rows[m])  # unsigned: no wraparound tests (kernels._jit)
+            m += 1
+        elif cnt > 0:
+            queued = _quadratic_flush(qb, cnt, tol, max_iter, pair_i, origin, hist, touch,
+                                      overlap, normal, point, status, iters)
+            cnt = 0
+            continue
+        else:
+            break
         i = np.uint64(pair_i[k])
         j = np.uint64(pair_j[k])
         sep, L, Oj, Ri, Rj, si, sj, n1i, n2i, n1j, n2j = _frame(
@@ -199,6 +257,17 @@ def _newton_rows(a, b, polysq, rows, pair_i, pair_j, origin, rot, shape_id, semi
             continue
         if _certified(k, i, j, path, hist):
             _apart(k, status, touch, overlap, iters)
+            continue
+        if (blockable and not polysq and hist[k, H_WARM] > 0.5 and hist[k, H_MU] > 0.0
+                and n1i == 2.0 and n2i == 2.0 and n1j == 2.0 and n2j == 2.0):
+            quadratic_gather(qb, cnt, k, L, Oj, Ri, Rj, si, sj,
+                             (hist[k, H_X0_X] / L, hist[k, H_X0_Y] / L, hist[k, H_X0_Z] / L),
+                             hist[k, H_MU])
+            cnt += 1
+            if cnt == Q_BLOCK:
+                queued = _quadratic_flush(qb, cnt, tol, max_iter, pair_i, origin, hist, touch,
+                                          overlap, normal, point, status, iters)
+                cnt = 0
             continue
         warm, Xw, muw, octw = _warm_guess(k, hist, Ri, L)
         if polysq:
@@ -218,8 +287,11 @@ def _newton_rows(a, b, polysq, rows, pair_i, pair_j, origin, rot, shape_id, semi
     return failures
 
 
-# Chunks of rows per Newton kernel call: enough for the threads to share uneven solves.
+# Chunks of rows per Newton kernel call: enough for the threads to share uneven solves, but
+# each of CHUNK_ROWS rows at least, so that its warm quadratic rows fill whole blocks (a block
+# solves all Q_BLOCK lanes however few rows it holds).
 ROW_CHUNKS = 64
+CHUNK_ROWS = 8 * Q_BLOCK
 
 
 @jit(parallel=True)
@@ -227,13 +299,14 @@ def _newton_chunks(polysq, rows, pair_i, pair_j, origin, rot, shape_id, semi_axe
                    r_bound, path, hist, tol, max_iter, touch, overlap, normal, point, status,
                    iters):
     n = rows.shape[0]
-    chunks = min(n, ROW_CHUNKS)
+    chunks = max(1, min(n // CHUNK_ROWS, ROW_CHUNKS))
     failures = 0
     for c in numba.prange(chunks):
+        qb = np.zeros(Q_COLUMNS * Q_BLOCK)  # the chunk's block of warm quadratic rows
         failures += _newton_rows(c * n // chunks, (c + 1) * n // chunks, polysq, rows, pair_i,
                                  pair_j, origin, rot, shape_id, semi_axes, blockiness, r_bound,
                                  path, hist, tol, max_iter, touch, overlap, normal, point,
-                                 status, iters)
+                                 status, iters, qb)
     return failures
 
 

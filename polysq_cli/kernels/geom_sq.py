@@ -132,19 +132,19 @@ def _q_world(X, O, R, semi, n1, n2, oct_code):
 
 @jit
 def solve_sym3(axx, ayy, azz, axy, axz, ayz, bx, by, bz):
-    """Solve a symmetric 3x3 system by cofactors; returns (ok, x, y, z)."""
+    """Solve a symmetric 3x3 system by cofactors; returns (ok, x, y, z), the solution
+    meaningful only where ok (no branch, so that a loop calling it can be vectorised)."""
     c00 = ayy * azz - ayz * ayz
     c01 = axz * ayz - axy * azz
     c02 = axy * ayz - axz * ayy
     det = axx * c00 + axy * c01 + axz * c02
     scale = abs(axx) + abs(ayy) + abs(azz)
-    if not (abs(det) > 1e-14 * scale * scale * scale) or not finite(det):
-        return False, 0.0, 0.0, 0.0
+    ok = (abs(det) > 1e-14 * scale * scale * scale) & finite(det)
     c11 = axx * azz - axz * axz
     c12 = axy * axz - axx * ayz
     c22 = axx * ayy - axy * axy
     inv = 1.0 / det
-    return (True, (c00 * bx + c01 * by + c02 * bz) * inv,
+    return (ok, (c00 * bx + c01 * by + c02 * bz) * inv,
             (c01 * bx + c11 * by + c12 * bz) * inv,
             (c02 * bx + c12 * by + c22 * bz) * inv)
 
@@ -183,7 +183,7 @@ def _residual(ix, iy, iz, jx, jy, jz, qi, qj, mu):
     return r1sq, r2, r1sq + r2 * r2, ix * ix + iy * iy + iz * iz
 
 
-@jit
+@jit(inline="always")
 def _descends(ix, iy, iz, jx, jy, jz, qi, qj, mu, alpha, phi):
     """Armijo test of the line search: |residual|^2 at the trial point (gradients, q values and
     multiplier there) below (1 - 1e-4 alpha) phi, phi that of the start."""
@@ -200,7 +200,8 @@ def _newton_step(ix, iy, iz, jx, jy, jz, qi, qj, mu, axx, ayy, azz, axy, axz, ay
     c . dX = -r2 is enforced), and a tiny Levenberg term for flat faces, where both Hessians
     are near-singular in the tangent plane; the Schur complement on dmu needs two solves with
     that matrix. Returns (ok, dx, dy, dz, dmu, |dX|, alpha): alpha <= 1 keeps mu positive and
-    the step at most 0.25 (normalised); ok is False for a singular system."""
+    the step at most 0.25 (normalised); ok is False for a singular system, and then the rest
+    is meaningless (computed without a branch, for ``warm_block``'s vector loop)."""
     r1x = ix + mu * jx
     r1y = iy + mu * jy
     r1z = iz + mu * jz
@@ -224,22 +225,18 @@ def _newton_step(ix, iy, iz, jx, jy, jz, qi, qj, mu, axx, ayy, azz, axy, axz, ay
                                   -r1z - rho * cz * r2)
     ok2, wx, wy, wz = solve_sym3(axx, ayy, azz, axy, axz, ayz, jx, jy, jz)
     den = cx * wx + cy * wy + cz * wz
-    if not (ok1 and ok2) or den == 0.0:
-        return False, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+    ok = ok1 & ok2 & (den != 0.0)
     dmu = (cx * ux + cy * uy + cz * uz + r2) / den
     dx = ux - wx * dmu
     dy = uy - wy * dmu
     dz = uz - wz * dmu
     step = math.sqrt(dx * dx + dy * dy + dz * dz)
-    alpha = 1.0
-    if mu + dmu < 0.1 * mu:
-        alpha = 0.9 * mu / (-dmu)
-    if alpha * step > 0.25:
-        alpha = 0.25 / step
-    return True, dx, dy, dz, dmu, step, alpha
+    alpha = 0.9 * mu / (-dmu) if mu + dmu < 0.1 * mu else 1.0
+    alpha = 0.25 / step if alpha * step > 0.25 else alpha
+    return ok, dx, dy, dz, dmu, step, alpha
 
 
-@jit
+@jit(inline="always")
 def _stalled(step, r1sq, gsq, r2, qi):
     """Round-off floor: with very unequal semi-axes (the 0.01 mm sliver) the residual stalls
     near 1e-11 while the step is at machine precision; that point is converged."""
@@ -610,12 +607,19 @@ def overlap_at(X, G, gi, gj, Oi, Ri, semi_i, n1i, n2i, Oj, Rj, semi_j, n1j, n2j)
     ny = G[1] / norm
     nz = G[2] / norm
     if gi > 0.0 and gj > 0.0:
-        hi = (nx * (X[0] - Oi[0]) + ny * (X[1] - Oi[1]) + nz * (X[2] - Oi[2])) / gi
-        hj = -(nx * (X[0] - Oj[0]) + ny * (X[1] - Oj[1]) + nz * (X[2] - Oj[2])) / gj
-        overlap = hi + hj - (nx * (Oj[0] - Oi[0]) + ny * (Oj[1] - Oi[1]) + nz * (Oj[2] - Oi[2]))
+        overlap = _support_overlap(nx, ny, nz, X, gi, gj, Oi, Oj)
     else:
         overlap = -support_gap(nx, ny, nz, Oi, Ri, semi_i, n1i, n2i, Oj, Rj, semi_j, n1j, n2j)
     return finite(overlap), overlap, nx, ny, nz
+
+
+@jit(inline="always")
+def _support_overlap(nx, ny, nz, X, gi, gj, Oi, Oj):
+    """``overlap_at``'s h_i(n) + h_j(-n) - n . (O_j - O_i) from the midway point X and its
+    gauges gi, gj > 0 (the support points by homogeneity)."""
+    hi = (nx * (X[0] - Oi[0]) + ny * (X[1] - Oi[1]) + nz * (X[2] - Oi[2])) / gi
+    hj = -(nx * (X[0] - Oj[0]) + ny * (X[1] - Oj[1]) + nz * (X[2] - Oj[2])) / gj
+    return hi + hj - (nx * (Oj[0] - Oi[0]) + ny * (Oj[1] - Oi[1]) + nz * (Oj[2] - Oi[2]))
 
 
 @jit(inline="always")
