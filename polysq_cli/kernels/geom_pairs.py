@@ -40,11 +40,11 @@ from polysq_cli.kernels.finite import finite
 from polysq_cli.kernels.constants import (H_MU, H_OCT, H_SEP, H_WARM, H_X0_X, H_X0_Y,
                                           H_X0_Z, ST_CONVERGED, ST_SEPARATED, ST_SINGULAR)
 from polysq_cli.kernels.geom_polysq import contact_polysq
-from polysq_cli.kernels.geom_sq import contact_sq
+from polysq_cli.kernels.geom_sq import contact_sq, piece_axes
 from polysq_cli.kernels.quat import rot_apply, rot_apply_t
 from polysq_cli.kernels.warm_block import (Q_BLOCK, Q_COLUMNS, Q_DONE, Q_IT, Q_L, Q_MU, Q_N,
-                                           Q_OV, Q_QUEUE, Q_ROW, Q_X, Q_XL, quadratic_block,
-                                           quadratic_gather)
+                                           Q_OCT, Q_OV, Q_QUEUE, Q_ROW, Q_X, Q_XL,
+                                           quadratic_block, quadratic_gather)
 
 
 @jit(inline="always")
@@ -209,7 +209,7 @@ def _quadratic_flush(qb, cnt, tol, max_iter, pair_i, origin, hist, touch, overla
         hist[k, H_X0_Y] = lane[(Q_XL + 1) * Q_BLOCK] * L
         hist[k, H_X0_Z] = lane[(Q_XL + 2) * Q_BLOCK] * L
         hist[k, H_MU] = lane[Q_MU * Q_BLOCK]
-        hist[k, H_OCT] = 0.0
+        hist[k, H_OCT] = max(lane[Q_OCT * Q_BLOCK], 0.0)  # symmetric bodies: 0, as _store
         hist[k, H_WARM] = 1.0
         hist[k, H_SEP] = 0.0  # a touching pair proves no separation (_certify's 0)
     return queued
@@ -225,9 +225,10 @@ def _newton_rows(a, b, polysq, rows, pair_i, pair_j, origin, rot, shape_id, semi
     numba cannot inline them into a parallel loop, and a call with arrays costs about 7
     arguments per array.)
 
-    Warm rows of two quadratic bodies (n1 = n2 = 2, not ``polysq``) go to the block ``qb``
-    (``warm_block``), which is solved when full and at the end; the rows it hands back come
-    through this loop again (``queued``) and take the row path."""
+    Warm rows of two quadratic pieces (n1 = n2 = 2: ellipsoids, and poly-ellipsoids such as the
+    pebble with their warm octant pair) go to the block ``qb`` (``warm_block``), which is
+    solved when full and at the end; the rows it hands back come through this loop again
+    (``queued``) and take the row path."""
     failures = 0
     m = a
     cnt = 0
@@ -258,9 +259,12 @@ def _newton_rows(a, b, polysq, rows, pair_i, pair_j, origin, rot, shape_id, semi
         if _certified(k, i, j, path, hist):
             _apart(k, status, touch, overlap, iters)
             continue
-        if (blockable and not polysq and hist[k, H_WARM] > 0.5 and hist[k, H_MU] > 0.0
-                and n1i == 2.0 and n2i == 2.0 and n1j == 2.0 and n2j == 2.0):
-            quadratic_gather(qb, cnt, k, L, Oj, Ri, Rj, si, sj,
+        octs = hist[k, H_OCT] if polysq else -1.0
+        if (blockable and hist[k, H_WARM] > 0.5 and hist[k, H_MU] > 0.0 and n1i == 2.0
+                and n2i == 2.0 and n1j == 2.0 and n2j == 2.0 and (octs >= 0.0 or not polysq)):
+            ko = np.int64(max(octs, 0.0))
+            quadratic_gather(qb, cnt, k, L, Oj, Ri, Rj, piece_axes(0.0, 0.0, 0.0, si, ko >> 3),
+                             piece_axes(0.0, 0.0, 0.0, sj, ko & 7), octs,
                              (hist[k, H_X0_X] / L, hist[k, H_X0_Y] / L, hist[k, H_X0_Z] / L),
                              hist[k, H_MU])
             cnt += 1

@@ -1,23 +1,26 @@
 """Warm contacts of two quadratic pieces a block at a time: the midway solve as a vector loop.
 
 In a bed at rest or a slow flow nearly every touching pair of ellipsoids (or of superquadrics
-with n1 = n2 = 2) starts from the midway point of its last step and converges in one Newton
-step. Solved one row at a time that step is a long chain of dependent operations (rotations,
-two 3 x 3 solves, a line search evaluation, the overlap), about 140 ns of latency per contact
-with the processor mostly waiting. ``geom_pairs._newton_rows`` therefore gathers such rows into
-a block of ``Q_BLOCK`` contacts (``quadratic_gather``), and ``quadratic_block`` runs the first
-Newton step of all of them in one loop without branches, which LLVM vectorises: the iteration
-of ``geom_sq._quadratic_midway`` (its evaluations ``_quadratic_pair``, residual, Newton step
-and stall test), but with the line search's first trial only and at most one step. A contact
-is finished here when that is how the row solve would have finished it, touching (common
-gauge t < 1) with a finite overlap (``geom_sq.overlap_at``'s support points); every other row
-(no descent at the first trial, not converged after one step, apart, a singular system, NaN)
-is handed back and solved by the row path from its warm start, as if the block did not exist.
-The results agree with the row solve to round-off (the same operations, contracted and
-ordered as the vector code does; test_warm_block), and a row's result does not depend on the
-thread count or on which rows share its block (``quadratic_block``). ``geom_sq.solve_sym3``
-and ``_newton_step`` are written without branches for this loop: LLVM (numba 0.68) does not
-vectorise it across their early returns ("loop control flow is not understood").
+with n1 = n2 = 2, or of poly-ellipsoids such as the pebble on their warm octant pair) starts
+from the midway point of its last step and converges in one Newton step. Solved one row at a
+time that step is a long chain of dependent operations (rotations, two 3 x 3 solves, a line
+search evaluation, the overlap), about 140 ns of latency per contact with the processor mostly
+waiting. ``geom_pairs._newton_rows`` therefore gathers such rows into a block of ``Q_BLOCK``
+contacts (``quadratic_gather``), and ``quadratic_block`` runs the first Newton step of all of
+them in one loop without branches, which LLVM vectorises: the iteration of
+``geom_sq._quadratic_midway`` (its evaluations ``_quadratic_pair``, residual, Newton step and
+stall test), but with the line search's first trial only and at most one step. A contact is
+finished here when that is how the row solve would have finished it, touching (common gauge
+t < 1) with a finite overlap (``geom_sq.overlap_at``'s support points) and, for the pieces of
+a poly-ellipsoid, a midway point in their octant pair (``geom_polysq._accepts``); every other
+row (no descent at the first trial, not converged after one step, apart, outside the octant
+pair, a singular system, NaN) is handed back and solved by the row path from its warm start,
+as if the block did not exist. The results agree with the row solve to round-off (the same
+operations, contracted and ordered as the vector code does; test_warm_block), and a row's
+result does not depend on the thread count or on which rows share its block
+(``quadratic_block``). ``geom_sq.solve_sym3`` and ``_newton_step`` are written without
+branches for this loop: LLVM (numba 0.68) does not vectorise it across their early returns
+("loop control flow is not understood").
 
 Block layout: column c of lane t at ``c * Q_BLOCK + t`` (float64); lengths normalised by the
 pair's L with O_i at the origin, as in ``geom_pairs``.
@@ -25,8 +28,11 @@ pair's L with O_i at the origin, as in ``geom_pairs``.
 
 import math
 
+import numpy as np
+
 from polysq_cli.kernels._jit import jit
 from polysq_cli.kernels.finite import finite
+from polysq_cli.kernels.geom_polysq import OCTANT_EPS
 from polysq_cli.kernels.geom_sq import (_newton_step, _quadratic_pair, _residual, _stalled,
                                         _support_overlap)
 from polysq_cli.kernels.quat import rot_apply, rot_apply_t, rot_diagonal, rot_t_mul
@@ -40,26 +46,27 @@ Q_X0 = 21  # warm start in body i's frame (normalised), 3 columns
 Q_MU0 = 24  # warm multiplier, > 0
 Q_AI = 25  # semi-axes (a, b, c) of body i's piece (normalised), 3 columns
 Q_AJ = 28  # body j's, 3 columns
-Q_ROW = 31  # the contact row (exact as a double); not read by quadratic_block
-Q_L = 32  # the pair's length scale L, m; not read by quadratic_block
+Q_OCT = 31  # the pieces' octant pair 8 k_i + k_j to check the midway point against; -1: none
+Q_ROW = 32  # the contact row (exact as a double); not read by quadratic_block
+Q_L = 33  # the pair's length scale L, m; not read by quadratic_block
 # outputs of quadratic_block
-Q_DONE = 33  # 1.0: finished (the columns below hold the contact), 0.0: back to the row path
-Q_X = 34  # midway point, normalised world frame, 3 columns
-Q_N = 37  # unit normal from i to j, 3 columns
-Q_OV = 40  # overlap, normalised
-Q_XL = 43  # midway point in body i's frame (normalised): the next warm start, 3 columns
-Q_MU = 46  # multiplier at the midway point
-Q_IT = 47  # Newton iterations (0 or 1)
-Q_QUEUE = 48  # rows handed back to the row path (geom_pairs), as doubles
-Q_COLUMNS = 49
+Q_DONE = 34  # 1.0: finished (the columns below hold the contact), 0.0: back to the row path
+Q_X = 35  # midway point, normalised world frame, 3 columns
+Q_N = 38  # unit normal from i to j, 3 columns
+Q_OV = 41  # overlap, normalised
+Q_XL = 42  # midway point in body i's frame (normalised): the next warm start, 3 columns
+Q_MU = 45  # multiplier at the midway point
+Q_IT = 46  # Newton iterations (0 or 1)
+Q_QUEUE = 47  # rows handed back to the row path (geom_pairs), as doubles
+Q_COLUMNS = 48
 
 
 @jit(inline="always")
-def quadratic_gather(qb, t, k, L, Oj, Ri, Rj, si, sj, x0, mu0):
-    """Lane t of a block: row k's pair (normalised frame: O_j, rotations, the 6 semi-axes of
-    each symmetric body, of which the octant-0 piece (rx+, ry+, rz+) is used), its warm start
-    x0 (body i's frame, normalised) and multiplier mu0 > 0. A view from lane t, so that every
-    store has a constant offset (``law_hertz_mindlin._block_slot``)."""
+def quadratic_gather(qb, t, k, L, Oj, Ri, Rj, si, sj, octs, x0, mu0):
+    """Lane t of a block: row k's pair (normalised frame: O_j, rotations, the semi-axes si, sj
+    of the two pieces, the octant pair octs they are to be checked against or -1), its warm
+    start x0 (body i's frame, normalised) and multiplier mu0 > 0. A view from lane t, so that
+    every store has a constant offset (``law_hertz_mindlin._block_slot``)."""
     lane = qb[t:]
     for c in range(9):
         lane[(Q_RI + c) * Q_BLOCK] = Ri[c]
@@ -68,14 +75,33 @@ def quadratic_gather(qb, t, k, L, Oj, Ri, Rj, si, sj, x0, mu0):
         lane[(Q_OJ + c) * Q_BLOCK] = Oj[c]
         lane[(Q_X0 + c) * Q_BLOCK] = x0[c]
     lane[Q_MU0 * Q_BLOCK] = mu0
-    lane[Q_AI * Q_BLOCK] = si[0]
-    lane[(Q_AI + 1) * Q_BLOCK] = si[2]
-    lane[(Q_AI + 2) * Q_BLOCK] = si[4]
-    lane[Q_AJ * Q_BLOCK] = sj[0]
-    lane[(Q_AJ + 1) * Q_BLOCK] = sj[2]
-    lane[(Q_AJ + 2) * Q_BLOCK] = sj[4]
+    for c in range(3):
+        lane[(Q_AI + c) * Q_BLOCK] = si[c]
+        lane[(Q_AJ + c) * Q_BLOCK] = sj[c]
+    lane[Q_OCT * Q_BLOCK] = octs
     lane[Q_ROW * Q_BLOCK] = k
     lane[Q_L * Q_BLOCK] = L
+
+
+@jit(inline="always")
+def _in_octant(x, y, z, k):
+    """``geom_sq.in_octant`` with OCTANT_EPS, as selections."""
+    nx = (k & 1) != 0
+    ny = (k & 2) != 0
+    nz = (k & 4) != 0
+    return (((x <= OCTANT_EPS) if nx else (x >= -OCTANT_EPS))
+            & ((y <= OCTANT_EPS) if ny else (y >= -OCTANT_EPS))
+            & ((z <= OCTANT_EPS) if nz else (z >= -OCTANT_EPS)))
+
+
+@jit(inline="always")
+def _in_pieces(X, Ri, Rj, Oj, octs):
+    """Whether the world midway point X (O_i = 0) lies in the octant pair octs = 8 k_i + k_j
+    of the two bodies (``geom_polysq._accepts``)."""
+    k = np.int64(octs)
+    xi, yi, zi = rot_apply_t(Ri, X[0], X[1], X[2])
+    xj, yj, zj = rot_apply_t(Rj, X[0] - Oj[0], X[1] - Oj[1], X[2] - Oj[2])
+    return _in_octant(xi, yi, zi, k >> 3) & _in_octant(xj, yj, zj, k & 7)
 
 
 @jit
@@ -111,6 +137,7 @@ def quadratic_block(qb, tol, max_iter):
         aj = qb[Q_AJ * Q_BLOCK + t]
         bj = qb[(Q_AJ + 1) * Q_BLOCK + t]
         cj = qb[(Q_AJ + 2) * Q_BLOCK + t]
+        octs = qb[Q_OCT * Q_BLOCK + t]
         ei0 = 1.0 / (ai * ai)
         ei1 = 1.0 / (bi * bi)
         ei2 = 1.0 / (ci * ci)
@@ -161,8 +188,10 @@ def quadratic_block(qb, tol, max_iter):
         ny = Gy / norm
         nz = Gz / norm
         ov = _support_overlap(nx, ny, nz, X, gi, gj, (0.0, 0.0, 0.0), Oj)
+        # The octant check of a poly-superquadric's pieces (geom_polysq._accepts, same sums).
+        oct_ok = (octs < 0.0) | _in_pieces(X, Ri, Rj, Oj, octs)
         done = (done & (gi < 1.0) & (gi > 0.0) & (gj > 0.0) & (norm > 0.0) & finite(norm)
-                & finite(ov))
+                & finite(ov) & oct_ok)
         qb[Q_DONE * Q_BLOCK + t] = 1.0 if done else 0.0
         qb[Q_X * Q_BLOCK + t] = X[0]
         qb[(Q_X + 1) * Q_BLOCK + t] = X[1]
