@@ -59,28 +59,38 @@ def sq_gauge(x, y, z, a, b, c, n1, n2):
 
 @jit
 def sq_gauge_grad(x, y, z, a, b, c, n1, n2):
-    """Gauge and its gradient (1/m) in the local frame: (g, gx, gy, gz)."""
-    u = abs(x) / a
-    v = abs(y) / b
-    w = abs(z) / c
-    sx = 1.0 if x >= 0.0 else -1.0
-    sy = 1.0 if y >= 0.0 else -1.0
-    sz = 1.0 if z >= 0.0 else -1.0
+    """Gauge and its gradient (1/m) in the local frame: (g, gx, gy, gz). (Reciprocals of the
+    semi-axes and of T are taken once, off the chain of dependent operations that a contact's
+    solve is: a division takes several multiplications' latency.)"""
+    ia = 1.0 / a
+    ib = 1.0 / b
+    ic = 1.0 / c
+    u = abs(x) * ia
+    v = abs(y) * ib
+    w = abs(z) * ic
+    sx = ia if x >= 0.0 else -ia
+    sy = ib if y >= 0.0 else -ib
+    sz = ic if z >= 0.0 else -ic
     if n1 == 2.0 and n2 == 2.0:
         g = math.sqrt(u * u + v * v + w * w)
         if g == 0.0:
             return 0.0, 0.0, 0.0, 0.0
-        return g, u * sx / (a * g), v * sy / (b * g), w * sz / (c * g)
-    S = max(fpow(u, n2) + fpow(v, n2), S_FLOOR)
-    T = fpow(S, n1 / n2) + fpow(w, n1)
+        ig = 1.0 / g
+        return g, u * sx * ig, v * sy * ig, w * sz * ig
+    # The powers one below the exponents, the gauge's from them: u^n2 = u u^(n2-1), ...
+    du = fpow(u, n2 - 1.0)
+    dv = fpow(v, n2 - 1.0)
+    dw = fpow(w, n1 - 1.0)
+    S = max(u * du + v * dv, S_FLOOR)
+    q = fpow(S, n1 / n2 - 1.0)
+    T = S * q + w * dw
     if T == 0.0:
         return 0.0, 0.0, 0.0, 0.0
     g = T ** (1.0 / n1)
     # dg = T^(1/n1 - 1) * (S^(n1/n2 - 1) u^(n2-1) sx / a, ..., w^(n1-1) sz / c)
     k = g / T
-    q = fpow(S, n1 / n2 - 1.0)
-    return (g, k * q * fpow(u, n2 - 1.0) * sx / a, k * q * fpow(v, n2 - 1.0) * sy / b,
-            k * fpow(w, n1 - 1.0) * sz / c)
+    kq = k * q
+    return g, kq * du * sx, kq * dv * sy, k * dw * sz
 
 
 @jit
@@ -91,24 +101,27 @@ def sq_gauge_hess(x, y, z, a, b, c, n1, n2):
     Written as g = h(F) with h = (F + 1)^(1/n1): grad g = h' grad F and
     hess g = h' hess F + h'' grad F grad F^T.
     """
-    u = abs(x) / a
-    v = abs(y) / b
-    w = abs(z) / c
-    sx = 1.0 if x >= 0.0 else -1.0
-    sy = 1.0 if y >= 0.0 else -1.0
-    sz = 1.0 if z >= 0.0 else -1.0
+    ia = 1.0 / a  # reciprocals as in sq_gauge_grad
+    ib = 1.0 / b
+    ic = 1.0 / c
+    u = abs(x) * ia
+    v = abs(y) * ib
+    w = abs(z) * ic
+    sx = ia if x >= 0.0 else -ia
+    sy = ib if y >= 0.0 else -ib
+    sz = ic if z >= 0.0 else -ic
     if n1 == 2.0 and n2 == 2.0:
         # Ellipsoid: integer powers only.
         T = u * u + v * v + w * w
         if T == 0.0:
             return 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
         g = math.sqrt(T)
-        fx = 2.0 * u * sx / a
-        fy = 2.0 * v * sy / b
-        fz = 2.0 * w * sz / c
-        fxx = 2.0 / (a * a)
-        fyy = 2.0 / (b * b)
-        fzz = 2.0 / (c * c)
+        fx = 2.0 * u * sx
+        fy = 2.0 * v * sy
+        fz = 2.0 * w * sz
+        fxx = 2.0 * ia * ia
+        fyy = 2.0 * ib * ib
+        fzz = 2.0 * ic * ic
         fxy = 0.0
         h1 = 0.5 / g
         h2 = -0.25 / (g * T)
@@ -126,15 +139,18 @@ def sq_gauge_hess(x, y, z, a, b, c, n1, n2):
         g = T ** (1.0 / n1)
         du = u * un  # u^(n2-1)
         dv = v * vn
-        fx = n1 * Sk1 * du * sx / a
-        fy = n1 * Sk1 * dv * sy / b
-        fz = n1 * w * wn * sz / c
-        fxx = n1 / (a * a) * ((n1 - n2) * Sk2 * du * du + (n2 - 1.0) * Sk1 * un)
-        fyy = n1 / (b * b) * ((n1 - n2) * Sk2 * dv * dv + (n2 - 1.0) * Sk1 * vn)
-        fzz = n1 * (n1 - 1.0) * wn / (c * c)
-        fxy = n1 * (n1 - n2) * Sk2 * du * dv * sx * sy / (a * b)
-        h1 = g / (n1 * T)
-        h2 = (1.0 / n1) * (1.0 / n1 - 1.0) * g / (T * T)
+        fx = n1 * Sk1 * du * sx
+        fy = n1 * Sk1 * dv * sy
+        fz = n1 * w * wn * sz
+        fxx = n1 * ia * ia * ((n1 - n2) * Sk2 * du * du + (n2 - 1.0) * Sk1 * un)
+        fyy = n1 * ib * ib * ((n1 - n2) * Sk2 * dv * dv + (n2 - 1.0) * Sk1 * vn)
+        fzz = n1 * (n1 - 1.0) * wn * ic * ic
+        fxy = n1 * (n1 - n2) * Sk2 * du * dv * sx * sy
+        r = 1.0 / n1
+        iT = 1.0 / T
+        h1 = g * iT
+        h2 = r * (r - 1.0) * h1 * iT
+        h1 *= r
     return (g, h1 * fx, h1 * fy, h1 * fz,
             h1 * fxx + h2 * fx * fx, h1 * fyy + h2 * fy * fy, h1 * fzz + h2 * fz * fz,
             h1 * fxy + h2 * fx * fy, h2 * fx * fz, h2 * fy * fz)
