@@ -150,11 +150,12 @@ def solve_sym3(axx, ayy, azz, axy, axz, ayz, bx, by, bz):
 
 
 @jit
-def _q_grad_world(X, O, R, semi, n1, n2, oct_code):
-    """q = g^2 and its world gradient at X, no Hessian (``shapefn.sq_q_grad``)."""
+def _q_grad_world(X, O, R, semi, n1, n2, oct_code, q0):
+    """q = g^2 and its world gradient at X, no Hessian, X near a point where q = q0 (the line
+    search's start: ``shapefn.sq_q_grad``)."""
     x, y, z = rot_apply_t(R, X[0] - O[0], X[1] - O[1], X[2] - O[2])
     a, b, c = piece_axes(x, y, z, semi, oct_code)
-    q, lx, ly, lz = sq_q_grad(x, y, z, a, b, c, n1, n2)
+    q, lx, ly, lz = sq_q_grad(x, y, z, a, b, c, n1, n2, q0)
     gx, gy, gz = rot_apply(R, lx, ly, lz)
     return q, gx, gy, gz
 
@@ -321,12 +322,14 @@ def _general_midway(Oi, Ri, semi_i, n1i, n2i, oct_i, Oj, Rj, semi_j, n1j, n2j, o
             return SINGULAR, X, mu, math.sqrt(qi), it, (ix, iy, iz), math.sqrt(qj)
         if _stalled(step, r1sq, gsq, r2, qi):
             return CONVERGED, X, mu, math.sqrt(qi), it, (ix, iy, iz), math.sqrt(qj)
-        # Backtrack on |residual|^2.
+        # Backtrack on |residual|^2 (the trial points' roots from the start's).
+        qi0 = qi
+        qj0 = qj
         for _ in range(30):
             Xn = (X[0] + alpha * dx, X[1] + alpha * dy, X[2] + alpha * dz)
             mun = mu + alpha * dmu
-            qi, ix, iy, iz = _q_grad_world(Xn, Oi, Ri, semi_i, n1i, n2i, oct_i)
-            qj, jx, jy, jz = _q_grad_world(Xn, Oj, Rj, semi_j, n1j, n2j, oct_j)
+            qi, ix, iy, iz = _q_grad_world(Xn, Oi, Ri, semi_i, n1i, n2i, oct_i, qi0)
+            qj, jx, jy, jz = _q_grad_world(Xn, Oj, Rj, semi_j, n1j, n2j, oct_j, qj0)
             if _descends(ix, iy, iz, jx, jy, jz, qi, qj, mun, alpha, phi):
                 break
             alpha *= 0.5

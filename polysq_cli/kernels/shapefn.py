@@ -12,6 +12,8 @@ All functions work in the local geometric frame and return tuples (no allocation
 
 import math
 
+import numpy as np
+
 from polysq_cli.kernels._jit import jit
 
 # Floor for S = u^n2 + v^n2 on the z axis, where S^(n1/n2 - 2) would be 0 * inf; the products it
@@ -57,11 +59,39 @@ def sq_gauge(x, y, z, a, b, c, n1, n2):
     return (fpow(S, n1 / n2) + fpow(w, n1)) ** (1.0 / n1)
 
 
+# Below this |T / T0 - 1| a root is taken from a nearby one (``_root``).
+ROOT_SERIES = 1e-3
+
+
+@jit(inline="always")
+def _root(T, n1, g0):
+    """T^(1/n1), the gauge from T = g^n1. With a known gauge g0 > 0 of a nearby point (the
+    start of a line search) and n1 a whole number up to 32: g0 (T / T0)^(1/n1), T0 = g0^n1, by
+    the binomial series to the fourth power of e = T / T0 - 1 where |e| < ROOT_SERIES (the first
+    term left out is below 4e-17 relative for 0 < 1/n1 <= 1), a few multiplications where pow
+    costs about 27 ns of latency; otherwise pow."""
+    k = np.int64(n1)
+    if g0 > 0.0 and k == n1 and 0 < k <= 32:
+        T0 = fpow(g0, n1)
+        e = T / T0 - 1.0
+        if abs(e) < ROOT_SERIES:
+            r = 1.0 / n1
+            return g0 * (1.0 + r * e * (1.0 + 0.5 * (r - 1.0) * e * (
+                1.0 + (r - 2.0) * (1.0 / 3.0) * e * (1.0 + 0.25 * (r - 3.0) * e))))
+    return T ** (1.0 / n1)
+
+
 @jit
 def sq_gauge_grad(x, y, z, a, b, c, n1, n2):
     """Gauge and its gradient (1/m) in the local frame: (g, gx, gy, gz). (Reciprocals of the
     semi-axes and of T are taken once, off the chain of dependent operations that a contact's
     solve is: a division takes several multiplications' latency.)"""
+    return _gauge_grad(x, y, z, a, b, c, n1, n2, 0.0)
+
+
+@jit(inline="always")
+def _gauge_grad(x, y, z, a, b, c, n1, n2, g0):
+    """``sq_gauge_grad``, its root near the gauge g0 of a nearby point (``_root``; 0: none)."""
     ia = 1.0 / a
     ib = 1.0 / b
     ic = 1.0 / c
@@ -86,7 +116,7 @@ def sq_gauge_grad(x, y, z, a, b, c, n1, n2):
     T = S * q + w * dw
     if T == 0.0:
         return 0.0, 0.0, 0.0, 0.0
-    g = T ** (1.0 / n1)
+    g = _root(T, n1, g0)
     # dg = T^(1/n1 - 1) * (S^(n1/n2 - 1) u^(n2-1) sx / a, ..., w^(n1-1) sz / c)
     k = g / T
     kq = k * q
@@ -168,8 +198,10 @@ def ellipsoid_q_hess(x, y, z, a, b, c):
 
 
 @jit
-def sq_q_grad(x, y, z, a, b, c, n1, n2):
-    """q = g^2 and its gradient in the local frame: (q, qx, qy, qz), gradient in 1/m.
+def sq_q_grad(x, y, z, a, b, c, n1, n2, q0):
+    """q = g^2 and its gradient in the local frame: (q, qx, qy, qz), gradient in 1/m; q0 > 0
+    the q of a nearby point (a line search's start; 0: none), from whose gauge the root is
+    taken (``_root``).
 
     q has the level sets of g and is what the midway solve works with (geom_sq). For
     n1 = n2 = 2 it is the quadratic form of ``ellipsoid_q_hess``, with no root and no
@@ -178,7 +210,7 @@ def sq_q_grad(x, y, z, a, b, c, n1, n2):
     if n1 == 2.0 and n2 == 2.0:
         q, qx, qy, qz, _, _, _ = ellipsoid_q_hess(x, y, z, a, b, c)
         return q, qx, qy, qz
-    g, gx, gy, gz = sq_gauge_grad(x, y, z, a, b, c, n1, n2)
+    g, gx, gy, gz = _gauge_grad(x, y, z, a, b, c, n1, n2, math.sqrt(max(q0, 0.0)))
     t = 2.0 * g
     return g * g, t * gx, t * gy, t * gz
 

@@ -55,7 +55,7 @@ def test_squared_gauge_gradient_matches_finite_differences(n1, n2):
     h = 1e-6
     for _ in range(40):
         p = rng.normal(size=3)
-        r = sq_q_grad(*p, a, b, c, n1, n2)
+        r = sq_q_grad(*p, a, b, c, n1, n2, 0.0)
         q, grad = r[0], np.array(r[1:4])
         assert q == pytest.approx(sq_gauge(*p, a, b, c, n1, n2) ** 2, rel=1e-14)
         for k in range(3):
@@ -64,6 +64,35 @@ def test_squared_gauge_gradient_matches_finite_differences(n1, n2):
             fd = (sq_gauge(*(p + e), a, b, c, n1, n2) ** 2
                   - sq_gauge(*(p - e), a, b, c, n1, n2) ** 2) / (2 * h)
             assert fd == pytest.approx(grad[k], abs=1e-7 * np.linalg.norm(grad))
+
+
+@pytest.mark.parametrize("n1,n2", [(2, 6), (6, 6), (4, 3), (10, 10), (3.5, 7), (32, 2)])
+def test_squared_gauge_near_a_known_point_agrees_with_pow(n1, n2):
+    """``sq_q_grad`` given the q of a nearby point (a line search's start), whose root comes
+    from that point's gauge by a series where T moved by less than ROOT_SERIES (n1 whole):
+    the same q and gradient as with pow to 2 ulp-ish, near and farther (where pow is taken)."""
+    a, b, c = 1.3, 0.7, 1.9
+    for _ in range(60):
+        p = rng.normal(size=3)
+        q0 = sq_q_grad(*p, a, b, c, n1, n2, 0.0)[0]
+        for step in (1e-9, 1e-6, 1e-4, 1e-3, 1e-1):
+            x = p + rng.normal(size=3) * step * np.linalg.norm(p)
+            ref = np.array(sq_q_grad(*x, a, b, c, n1, n2, 0.0))
+            near = np.array(sq_q_grad(*x, a, b, c, n1, n2, q0))
+            assert np.allclose(near, ref, rtol=6e-16, atol=6e-16 * np.abs(ref).max()), (step,)
+
+
+def test_root_series_bound():
+    """``shapefn._root`` from a nearby root against pow, over the whole series range
+    |T / T0 - 1| < ROOT_SERIES and n1 = 1..32: within 2 ulp."""
+    from polysq_cli.kernels.shapefn import ROOT_SERIES, _root
+    worst = 0.0
+    for n1 in range(1, 33):
+        for e in np.linspace(-0.999, 0.999, 41) * ROOT_SERIES:
+            g0 = rng.uniform(0.5, 1.5)
+            T = g0 ** n1 * (1.0 + e)
+            worst = max(worst, abs(_root(T, float(n1), g0) / T ** (1.0 / n1) - 1.0))
+    assert worst <= 4.5e-16, worst
 
 
 def test_ellipsoid_q_hessian_against_the_gauge_hessian():
