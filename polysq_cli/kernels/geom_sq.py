@@ -28,7 +28,7 @@ from polysq_cli.kernels.finite import finite
 from polysq_cli.kernels.obb import bodies_separated
 from polysq_cli.kernels.quat import rot_apply, rot_apply_t, rot_diagonal, rot_t_mul
 from polysq_cli.kernels.shapefn import (ellipsoid_q_hess, polysq_support, sq_gauge,
-                                        sq_gauge_grad, sq_gauge_hess, sq_q_grad)
+                                        gauge_hess_near, sq_gauge_grad, sq_q_grad)
 
 # A Newton step this small (normalised units) with a residual below STALL_RESIDUAL has reached
 # the round-off floor.
@@ -91,13 +91,14 @@ def gauge_grad_world(X, O, R, semi, n1, n2, oct_code):
 
 
 @jit
-def _q_world(X, O, R, semi, n1, n2, oct_code):
+def _q_world(X, O, R, semi, n1, n2, oct_code, q0):
     """q = g^2 with its world gradient and Hessian (xx, yy, zz, xy, xz, yz) at the world point
-    X. The square has the same level sets as g but is strictly convex along rays (the Hessian
-    of g is singular radially), and is exactly quadratic for ellipsoids, where Newton then
-    needs one step for given mu. (Other pieces: hess q = 2 g hess g + 2 grad g grad g^T, the
-    products taken in the world frame, which measured a few per cent faster on cube-like
-    beds than in the local one.)"""
+    X; q0 > 0 the q of a point near X (0: none), whose gauge gives the root
+    (``shapefn._root``). The square has the same level sets as g but is strictly convex along
+    rays (the Hessian of g is singular radially), and is exactly quadratic for ellipsoids,
+    where Newton then needs one step for given mu. (Other pieces: hess q = 2 g hess g + 2 grad
+    g grad g^T, the products taken in the world frame, which measured a few per cent faster on
+    cube-like beds than in the local one.)"""
     x, y, z = rot_apply_t(R, X[0] - O[0], X[1] - O[1], X[2] - O[2])
     a, b, c = piece_axes(x, y, z, semi, oct_code)
     if n1 == 2.0 and n2 == 2.0:
@@ -106,7 +107,8 @@ def _q_world(X, O, R, semi, n1, n2, oct_code):
         gx, gy, gz = rot_apply(R, lx, ly, lz)
         wxx, wyy, wzz, wxy, wxz, wyz = rot_diagonal(R, hxx, hyy, hzz)
         return q, gx, gy, gz, wxx, wyy, wzz, wxy, wxz, wyz
-    g, lx, ly, lz, hxx, hyy, hzz, hxy, hxz, hyz = sq_gauge_hess(x, y, z, a, b, c, n1, n2)
+    g, lx, ly, lz, hxx, hyy, hzz, hxy, hxz, hyz = gauge_hess_near(x, y, z, a, b, c, n1, n2,
+                                                                  math.sqrt(max(q0, 0.0)))
     gx, gy, gz = rot_apply(R, lx, ly, lz)
     # H_w = R H R^T, with M = R H first.
     m00 = R[0] * hxx + R[1] * hxy + R[2] * hxz
@@ -299,8 +301,10 @@ def _general_midway(Oi, Ri, semi_i, n1i, n2i, oct_i, Oj, Rj, semi_j, n1j, n2j, o
                    X0, mu0, tol, max_iter):
     """``midway_solve`` for any other pair of pieces."""
     X = X0
-    qi, ix, iy, iz, ixx, iyy, izz, ixy, ixz, iyz = _q_world(X, Oi, Ri, semi_i, n1i, n2i, oct_i)
-    qj, jx, jy, jz, jxx, jyy, jzz, jxy, jxz, jyz = _q_world(X, Oj, Rj, semi_j, n1j, n2j, oct_j)
+    qi, ix, iy, iz, ixx, iyy, izz, ixy, ixz, iyz = _q_world(X, Oi, Ri, semi_i, n1i, n2i, oct_i,
+                                                            0.0)
+    qj, jx, jy, jz, jxx, jyy, jzz, jxy, jxz, jyz = _q_world(X, Oj, Rj, semi_j, n1j, n2j, oct_j,
+                                                            0.0)
     mu = _first_mu(mu0, ix, iy, iz, jx, jy, jz)
     for it in range(max_iter):
         r1sq, r2, phi, gsq = _residual(ix, iy, iz, jx, jy, jz, qi, qj, mu)
@@ -310,11 +314,11 @@ def _general_midway(Oi, Ri, semi_i, n1i, n2i, oct_i, Oj, Rj, semi_j, n1j, n2j, o
             return CONVERGED, X, mu, math.sqrt(qi), it, (ix, iy, iz), math.sqrt(qj)
         if it > 0:
             # The start's Hessians came with its gradients; a later iteration takes them here,
-            # with q and the gradient again.
+            # with q and the gradient again (the roots from the line search's, at X).
             qi, ix, iy, iz, ixx, iyy, izz, ixy, ixz, iyz = _q_world(X, Oi, Ri, semi_i, n1i, n2i,
-                                                                    oct_i)
+                                                                    oct_i, qi)
             qj, jx, jy, jz, jxx, jyy, jzz, jxy, jxz, jyz = _q_world(X, Oj, Rj, semi_j, n1j, n2j,
-                                                                    oct_j)
+                                                                    oct_j, qj)
         ok, dx, dy, dz, dmu, step, alpha = _newton_step(
             ix, iy, iz, jx, jy, jz, qi, qj, mu, ixx + mu * jxx, iyy + mu * jyy, izz + mu * jzz,
             ixy + mu * jxy, ixz + mu * jxz, iyz + mu * jyz)
@@ -444,9 +448,9 @@ def _inner_minimise(X, a, Oi, Ri, semi_i, n1i, n2i, oct_i, Oj, Rj, semi_j, n1j, 
           + b * gauge_world(X, Oj, Rj, semi_j, n1j, n2j, oct_j) ** 2)
     for it in range(max_iter):
         qi, ix, iy, iz, ixx, iyy, izz, ixy, ixz, iyz = _q_world(
-            X, Oi, Ri, semi_i, n1i, n2i, oct_i)
+            X, Oi, Ri, semi_i, n1i, n2i, oct_i, 0.0)
         qj, jx, jy, jz, jxx, jyy, jzz, jxy, jxz, jyz = _q_world(
-            X, Oj, Rj, semi_j, n1j, n2j, oct_j)
+            X, Oj, Rj, semi_j, n1j, n2j, oct_j, 0.0)
         wx = a * ix + b * jx
         wy = a * iy + b * jy
         wz = a * iz + b * jz

@@ -131,6 +131,13 @@ def sq_gauge_hess(x, y, z, a, b, c, n1, n2):
     Written as g = h(F) with h = (F + 1)^(1/n1): grad g = h' grad F and
     hess g = h' hess F + h'' grad F grad F^T.
     """
+    return gauge_hess_near(x, y, z, a, b, c, n1, n2, 0.0)
+
+
+@jit(inline="always")
+def gauge_hess_near(x, y, z, a, b, c, n1, n2, g0):
+    """``sq_gauge_hess``, its root near the gauge g0 > 0 of a nearby point (``_root``; 0:
+    none)."""
     ia = 1.0 / a  # reciprocals as in sq_gauge_grad
     ib = 1.0 / b
     ic = 1.0 / c
@@ -166,7 +173,7 @@ def sq_gauge_hess(x, y, z, a, b, c, n1, n2):
         T = S * Sk1 + w * w * wn
         if T == 0.0:
             return 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
-        g = T ** (1.0 / n1)
+        g = _root(T, n1, g0)
         du = u * un  # u^(n2-1)
         dv = v * vn
         fx = n1 * Sk1 * du * sx
