@@ -343,6 +343,21 @@ def _general_midway(Oi, Ri, semi_i, n1i, n2i, oct_i, Oj, Rj, semi_j, n1j, n2j, o
 
 
 @jit(inline="always")
+def quadratic_frame(Ri, ai, bi, ci, Rj, aj, bj, cj, dx, dy, dz):
+    """The constants of ``_quadratic_midway`` for pieces (ai, bi, ci) of body i and (aj, bj,
+    cj) of body j, (dx, dy, dz) = O_j - O_i: (1/ai^2, 1/bi^2, 1/ci^2, 1/aj^2, 1/bj^2, 1/cj^2,
+    R = R_i^T R_j, M = R D_j R^T as (xx, yy, zz, xy, xz, yz), o = R_i^T (O_j - O_i))."""
+    ej0 = 1.0 / (aj * aj)
+    ej1 = 1.0 / (bj * bj)
+    ej2 = 1.0 / (cj * cj)
+    R = rot_t_mul(Ri, Rj)
+    mxx, myy, mzz, mxy, mxz, myz = rot_diagonal(R, ej0, ej1, ej2)
+    ox, oy, oz = rot_apply_t(Ri, dx, dy, dz)
+    return (1.0 / (ai * ai), 1.0 / (bi * bi), 1.0 / (ci * ci), ej0, ej1, ej2, R, mxx, myy, mzz,
+            mxy, mxz, myz, ox, oy, oz)
+
+
+@jit(inline="always")
 def _quadratic_midway(Oi, Ri, ai, bi, ci, Oj, Rj, aj, bj, cj, X0, mu0, tol, max_iter):
     """``midway_solve`` for two quadratic pieces: the octant (ai, bi, ci) of body i and
     (aj, bj, cj) of body j, n1 = n2 = 2 (ellipsoids, and the octants of poly-ellipsoids such
@@ -354,15 +369,8 @@ def _quadratic_midway(Oi, Ri, ai, bi, ci, Oj, Rj, aj, bj, cj, X0, mu0, tol, max_
     D = diag(1/a^2, 1/b^2, 1/c^2), R = R_i^T R_j and o = R_i^T (O_j - O_i): the Hessians 2 D_i
     and 2 M are constant, taken once, and an evaluation needs the one rotation R (no world
     frame), so the line search evaluates its trial points instead of extrapolating them."""
-    ei0 = 1.0 / (ai * ai)
-    ei1 = 1.0 / (bi * bi)
-    ei2 = 1.0 / (ci * ci)
-    ej0 = 1.0 / (aj * aj)
-    ej1 = 1.0 / (bj * bj)
-    ej2 = 1.0 / (cj * cj)
-    R = rot_t_mul(Ri, Rj)
-    mxx, myy, mzz, mxy, mxz, myz = rot_diagonal(R, ej0, ej1, ej2)  # M = R D_j R^T
-    ox, oy, oz = rot_apply_t(Ri, Oj[0] - Oi[0], Oj[1] - Oi[1], Oj[2] - Oi[2])
+    ei0, ei1, ei2, ej0, ej1, ej2, R, mxx, myy, mzz, mxy, mxz, myz, ox, oy, oz = quadratic_frame(
+        Ri, ai, bi, ci, Rj, aj, bj, cj, Oj[0] - Oi[0], Oj[1] - Oi[1], Oj[2] - Oi[2])
     x, y, z = rot_apply_t(Ri, X0[0] - Oi[0], X0[1] - Oi[1], X0[2] - Oi[2])
     qi, ix, iy, iz, qj, jx, jy, jz = _quadratic_pair(x, y, z, ei0, ei1, ei2, ox, oy, oz, R, ej0,
                                                       ej1, ej2)

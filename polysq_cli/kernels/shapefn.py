@@ -59,6 +59,18 @@ def sq_gauge(x, y, z, a, b, c, n1, n2):
     return (fpow(S, n1 / n2) + fpow(w, n1)) ** (1.0 / n1)
 
 
+@jit(inline="always")
+def _scaled(x, y, z, a, b, c):
+    """The reciprocals 1/a, 1/b, 1/c, the scaled magnitudes u = |x|/a, v, w and the signed
+    reciprocals sign(x)/a, ... of the gauge's derivatives (divisions once: each costs several
+    multiplications' latency on the chain of dependent operations that a solve is)."""
+    ia = 1.0 / a
+    ib = 1.0 / b
+    ic = 1.0 / c
+    return (ia, ib, ic, abs(x) * ia, abs(y) * ib, abs(z) * ic, ia if x >= 0.0 else -ia,
+            ib if y >= 0.0 else -ib, ic if z >= 0.0 else -ic)
+
+
 # Below this |T / T0 - 1| a root is taken from a nearby one (``_root``).
 ROOT_SERIES = 1e-3
 
@@ -83,24 +95,14 @@ def _root(T, n1, g0):
 
 @jit
 def sq_gauge_grad(x, y, z, a, b, c, n1, n2):
-    """Gauge and its gradient (1/m) in the local frame: (g, gx, gy, gz). (Reciprocals of the
-    semi-axes and of T are taken once, off the chain of dependent operations that a contact's
-    solve is: a division takes several multiplications' latency.)"""
+    """Gauge and its gradient (1/m) in the local frame: (g, gx, gy, gz)."""
     return _gauge_grad(x, y, z, a, b, c, n1, n2, 0.0)
 
 
 @jit(inline="always")
 def _gauge_grad(x, y, z, a, b, c, n1, n2, g0):
     """``sq_gauge_grad``, its root near the gauge g0 of a nearby point (``_root``; 0: none)."""
-    ia = 1.0 / a
-    ib = 1.0 / b
-    ic = 1.0 / c
-    u = abs(x) * ia
-    v = abs(y) * ib
-    w = abs(z) * ic
-    sx = ia if x >= 0.0 else -ia
-    sy = ib if y >= 0.0 else -ib
-    sz = ic if z >= 0.0 else -ic
+    _, _, _, u, v, w, sx, sy, sz = _scaled(x, y, z, a, b, c)
     if n1 == 2.0 and n2 == 2.0:
         g = math.sqrt(u * u + v * v + w * w)
         if g == 0.0:
@@ -138,15 +140,7 @@ def sq_gauge_hess(x, y, z, a, b, c, n1, n2):
 def gauge_hess_near(x, y, z, a, b, c, n1, n2, g0):
     """``sq_gauge_hess``, its root near the gauge g0 > 0 of a nearby point (``_root``; 0:
     none)."""
-    ia = 1.0 / a  # reciprocals as in sq_gauge_grad
-    ib = 1.0 / b
-    ic = 1.0 / c
-    u = abs(x) * ia
-    v = abs(y) * ib
-    w = abs(z) * ic
-    sx = ia if x >= 0.0 else -ia
-    sy = ib if y >= 0.0 else -ib
-    sz = ic if z >= 0.0 else -ic
+    ia, ib, ic, u, v, w, sx, sy, sz = _scaled(x, y, z, a, b, c)
     if n1 == 2.0 and n2 == 2.0:
         # Ellipsoid: integer powers only.
         T = u * u + v * v + w * w

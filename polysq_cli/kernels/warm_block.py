@@ -34,8 +34,8 @@ from polysq_cli.kernels._jit import jit
 from polysq_cli.kernels.finite import finite
 from polysq_cli.kernels.geom_polysq import OCTANT_EPS
 from polysq_cli.kernels.geom_sq import (_newton_step, _quadratic_pair, _residual, _stalled,
-                                        _support_overlap)
-from polysq_cli.kernels.quat import rot_apply, rot_apply_t, rot_diagonal, rot_t_mul
+                                        _support_overlap, quadratic_frame)
+from polysq_cli.kernels.quat import rot_apply, rot_apply_t
 
 Q_BLOCK = 32
 # inputs
@@ -138,15 +138,8 @@ def quadratic_block(qb, tol, max_iter):
         bj = qb[(Q_AJ + 1) * Q_BLOCK + t]
         cj = qb[(Q_AJ + 2) * Q_BLOCK + t]
         octs = qb[Q_OCT * Q_BLOCK + t]
-        ei0 = 1.0 / (ai * ai)
-        ei1 = 1.0 / (bi * bi)
-        ei2 = 1.0 / (ci * ci)
-        ej0 = 1.0 / (aj * aj)
-        ej1 = 1.0 / (bj * bj)
-        ej2 = 1.0 / (cj * cj)
-        R = rot_t_mul(Ri, Rj)
-        mxx, myy, mzz, mxy, mxz, myz = rot_diagonal(R, ej0, ej1, ej2)
-        ox, oy, oz = rot_apply_t(Ri, Oj[0], Oj[1], Oj[2])
+        ei0, ei1, ei2, ej0, ej1, ej2, R, mxx, myy, mzz, mxy, mxz, myz, ox, oy, oz = \
+            quadratic_frame(Ri, ai, bi, ci, Rj, aj, bj, cj, Oj[0], Oj[1], Oj[2])
         # The start: converged as it is, or one Newton step.
         qi, ix, iy, iz, qj, jx, jy, jz = _quadratic_pair(x, y, z, ei0, ei1, ei2, ox, oy, oz, R,
                                                           ej0, ej1, ej2)
