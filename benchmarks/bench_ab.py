@@ -31,9 +31,19 @@ ROOT = HERE.parent
 
 CHILD = r"""
 import pickle, sys, time
+import numpy as np
 from polysq_cli.engine.forces import advance
+from polysq_cli.kernels.constants import N_HIST
 with open(sys.argv[1], "rb") as f:
     scene = pickle.load(f)
+# A bed pickled by a tree of another history layout: its columns fitted to this tree's
+# (new columns empty: no warm-start gauge; the 20 steps below fill them).
+for name in ("hist", "wall_hist", "mesh_hist"):
+    h = getattr(scene.contacts, name)
+    if h.shape[1] != N_HIST:
+        fitted = np.zeros((h.shape[0], N_HIST))
+        fitted[:, :min(N_HIST, h.shape[1])] = h[:, :N_HIST]
+        setattr(scene.contacts, name, fitted)
 steps, blocks = int(sys.argv[2]), int(sys.argv[3])
 advance(scene, 20)
 best = float("inf")

@@ -35,7 +35,7 @@ import numpy as np
 
 from polysq_cli.engine.scene import MaterialSpec, Planes, Scene
 from polysq_cli.engine.step import advance, prime
-from polysq_cli.kernels.constants import SQ
+from polysq_cli.kernels.constants import N_HIST, SQ
 from polysq_cli.pipeline.insertion import random_quaternions
 from polysq_cli.shapes import Shape
 
@@ -117,6 +117,19 @@ def come_to_rest(scene: Scene, speed: float, max_seconds: float, show: bool = Fa
                   f"mean speed {mean_speed(scene):.1e} m/s", flush=True)
 
 
+def fit_histories(scene: Scene) -> Scene:
+    """A cached bed's contact histories fitted to this tree's N_HIST columns: a bed pickled
+    before a history column was added gets it empty (the first steps fill it), so that beds
+    stay shared between trees of different layouts (``bench_ab.py`` does the same)."""
+    for name in ("hist", "wall_hist", "mesh_hist"):
+        h = getattr(scene.contacts, name)
+        if h.shape[1] != N_HIST:
+            fitted = np.zeros((h.shape[0], N_HIST))
+            fitted[:, :min(N_HIST, h.shape[1])] = h[:, :N_HIST]
+            setattr(scene.contacts, name, fitted)
+    return scene
+
+
 def bed_at_rest(name: str, n: int, seconds: float, speed: float, max_rest: float,
                 cache: str, show: bool = False) -> Scene:
     """``bed`` after ``settle`` and ``come_to_rest``, loaded from the cache folder when it
@@ -126,7 +139,7 @@ def bed_at_rest(name: str, n: int, seconds: float, speed: float, max_rest: float
         path = Path(cache) / f"{name}_{n}_settle{seconds:g}_rest{speed:g}_{max_rest:g}.pkl"
         if path.exists():
             with path.open("rb") as f:
-                return pickle.load(f)
+                return fit_histories(pickle.load(f))
     scene = bed(name, n)
     settle(scene, seconds)
     if speed > 0.0:

@@ -47,11 +47,13 @@ import numpy as np
 from polysq_cli import __version__
 from polysq_cli.io.durable import fsync_dir, fsync_file, temporary_name
 from polysq_cli.engine.scene import ContactState, Planes, Scene
+from polysq_cli.kernels.constants import N_HIST
 
 FORMAT = "polysq-checkpoint"
 # 2: contact histories have N_HIST = 12 columns (rolling spring); 3: 13 columns (separation
-# certificate) and the particles' paths (path, path_origin, path_rot).
-FORMAT_VERSION = 3
+# certificate) and the particles' paths (path, path_origin, path_rot); 4: 14 columns (the
+# warm start's gauge).
+FORMAT_VERSION = 4
 #: File name of a stage's checkpoint (DESIGN.md §5 run layout).
 CHECKPOINT_NAME = "checkpoint.h5"
 PREV_SUFFIX = ".prev"
@@ -204,10 +206,10 @@ def _read(path: Path) -> _Stored:
             if attrs.get("format") != FORMAT:
                 raise ValueError(f"checkpoint {path} is not a polysq checkpoint "
                                  f"(format {attrs.get('format')!r})")
-            if attrs.get("format_version") not in (2, FORMAT_VERSION):
+            if attrs.get("format_version") not in (2, 3, FORMAT_VERSION):
                 raise ValueError(f"checkpoint {path} has format version "
                                  f"{attrs.get('format_version')}, this program reads versions "
-                                 f"2 and {FORMAT_VERSION}")
+                                 f"2 to {FORMAT_VERSION}")
             data, group_attrs = {}, {}
             for gname, group in f.items():
                 if not isinstance(group, h5py.Group):
@@ -227,6 +229,8 @@ def _read(path: Path) -> _Stored:
                     g[k] = json.loads(g[k])
         if attrs["format_version"] == 2:
             _upgrade_from_2(data, group_attrs)
+        if attrs["format_version"] in (2, 3):
+            _widen_histories(data, 13)
     except ValueError as exc:
         if str(exc).startswith(f"checkpoint {path}"):
             raise
@@ -237,14 +241,21 @@ def _read(path: Path) -> _Stored:
     return _Stored(attrs, data, group_attrs)
 
 
-def _upgrade_from_2(data: dict, group_attrs: dict) -> None:
-    """Version 2 had no separation certificates: a 13th history column of zeros (no
-    certificate) and no paths (tracked afresh after loading)."""
+def _widen_histories(data: dict, columns: int) -> None:
+    """Histories of ``columns`` columns (an older version) widened to N_HIST with zeros: no
+    separation certificate (version 2), no warm-start gauge (versions 2 and 3)."""
     for name in ("hist", "wall_hist", "mesh_hist"):
         key = f"contacts/{name}"
         arr = data.get(key)
-        if arr is not None and arr.ndim == 2 and arr.shape[1] == 12:
-            data[key] = np.concatenate([arr, np.zeros((arr.shape[0], 1))], axis=1)
+        if arr is not None and arr.ndim == 2 and arr.shape[1] == columns:
+            data[key] = np.concatenate([arr, np.zeros((arr.shape[0], N_HIST - columns))],
+                                       axis=1)
+
+
+def _upgrade_from_2(data: dict, group_attrs: dict) -> None:
+    """Version 2 had no separation certificates and no paths (tracked afresh after loading);
+    its 12-column histories are widened (``_widen_histories``)."""
+    _widen_histories(data, 12)
     contacts = group_attrs.setdefault("contacts", {})
     contacts["none_fields"] = list(contacts.get("none_fields", [])) + [
         "path", "path_origin", "path_rot"]

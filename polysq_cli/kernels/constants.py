@@ -34,7 +34,10 @@ H_ROLL_Z = 11
 # Separation certificate of a pair apart (m): the bodies are disjoint while the sum of their
 # paths (kernels.pose.pose_path) stays below it (geom_pairs). 0: none.
 H_SEP = 12
-N_HIST = 13
+# Common gauge t at the last midway point (H_X0_*): the warm start's gauge, from which the
+# general solve takes its first roots (shapefn._root). 0: none.
+H_GAUGE = 13
+N_HIST = 14
 
 # Status of one contact evaluation (geom_sq.midway_solve uses the same codes).
 ST_CONVERGED = 0

@@ -37,13 +37,13 @@ import numpy as np
 
 from polysq_cli.kernels._jit import jit
 from polysq_cli.kernels.finite import finite
-from polysq_cli.kernels.constants import (H_MU, H_OCT, H_SEP, H_WARM, H_X0_X, H_X0_Y,
+from polysq_cli.kernels.constants import (H_GAUGE, H_MU, H_OCT, H_SEP, H_WARM, H_X0_X, H_X0_Y,
                                           H_X0_Z, ST_CONVERGED, ST_SEPARATED, ST_SINGULAR)
 from polysq_cli.kernels.geom_polysq import contact_polysq
 from polysq_cli.kernels.geom_sq import contact_sq, piece_axes
 from polysq_cli.kernels.quat import rot_apply, rot_apply_t
 from polysq_cli.kernels.warm_block import (Q_BLOCK, Q_COLUMNS, Q_DONE, Q_IT, Q_L, Q_MU, Q_N,
-                                           Q_OCT, Q_OV, Q_QUEUE, Q_ROW, Q_X, Q_XL,
+                                           Q_OCT, Q_OV, Q_QUEUE, Q_ROW, Q_T, Q_X, Q_XL,
                                            quadratic_block, quadratic_gather)
 
 
@@ -75,12 +75,13 @@ def _frame(k, i, j, origin, rot, shape_id, semi_axes, blockiness, r_bound):
 def _warm_guess(k, hist, Ri, L):
     """Warm-start point (normalised world frame) from the history stored in body i's frame."""
     x, y, z = rot_apply(Ri, hist[k, H_X0_X] / L, hist[k, H_X0_Y] / L, hist[k, H_X0_Z] / L)
-    return hist[k, H_WARM] > 0.5, (x, y, z), hist[k, H_MU], np.int64(hist[k, H_OCT])
+    return (hist[k, H_WARM] > 0.5, (x, y, z), hist[k, H_MU], np.int64(hist[k, H_OCT]),
+            hist[k, H_GAUGE])
 
 
 @jit(inline="always")
-def _store(k, i, st, touching, ov, nx, ny, nz, X, mu, octp, it, L, Ri, origin, hist, touch,
-           overlap, normal, point, status, iters):
+def _store(k, i, st, touching, ov, nx, ny, nz, X, mu, octp, it, t, L, Ri, origin, hist,
+           touch, overlap, normal, point, status, iters):
     status[k] = st
     iters[k] = it
     touch[k] = touching and st == ST_CONVERGED
@@ -98,6 +99,7 @@ def _store(k, i, st, touching, ov, nx, ny, nz, X, mu, octp, it, L, Ri, origin, h
         hist[k, H_X0_Z] = lz
         hist[k, H_MU] = mu
         hist[k, H_OCT] = octp
+        hist[k, H_GAUGE] = t if finite(t) and t > 0.0 else 0.0
         hist[k, H_WARM] = 1.0
     else:
         hist[k, H_WARM] = 0.0
@@ -210,6 +212,7 @@ def _quadratic_flush(qb, cnt, tol, max_iter, pair_i, origin, hist, touch, overla
         hist[k, H_X0_Z] = lane[(Q_XL + 2) * Q_BLOCK] * L
         hist[k, H_MU] = lane[Q_MU * Q_BLOCK]
         hist[k, H_OCT] = max(lane[Q_OCT * Q_BLOCK], 0.0)  # symmetric bodies: 0, as _store
+        hist[k, H_GAUGE] = lane[Q_T * Q_BLOCK]
         hist[k, H_WARM] = 1.0
         hist[k, H_SEP] = 0.0  # a touching pair proves no separation (_certify's 0)
     return queued
@@ -273,20 +276,20 @@ def _newton_rows(a, b, polysq, rows, pair_i, pair_j, origin, rot, shape_id, semi
                                           overlap, normal, point, status, iters)
                 cnt = 0
             continue
-        warm, Xw, muw, octw = _warm_guess(k, hist, Ri, L)
+        warm, Xw, muw, octw, tw = _warm_guess(k, hist, Ri, L)
         if polysq:
-            st, touching, ov, nx, ny, nz, X, mu, octp, it, tried, gap = contact_polysq(
+            st, touching, ov, nx, ny, nz, X, mu, octp, it, tried, gap, t = contact_polysq(
                 (0.0, 0.0, 0.0), Ri, si, n1i, n2i, Oj, Rj, sj, n1j, n2j, warm, Xw, muw, octw,
-                tol, max_iter)
+                tw, tol, max_iter)
         else:
-            st, touching, ov, nx, ny, nz, X, mu, it, gap = contact_sq(
-                (0.0, 0.0, 0.0), Ri, si, n1i, n2i, Oj, Rj, sj, n1j, n2j, warm, Xw, muw, tol,
-                max_iter)
+            st, touching, ov, nx, ny, nz, X, mu, it, gap, t = contact_sq(
+                (0.0, 0.0, 0.0), Ri, si, n1i, n2i, Oj, Rj, sj, n1j, n2j, warm, Xw, muw, tw,
+                tol, max_iter)
             octp = 0
         if st != ST_CONVERGED:
             failures += 1
         _certify(k, i, j, gap, L, path, hist)
-        _store(k, i, st, touching, ov, nx, ny, nz, X, mu, octp, it, L, Ri, origin, hist,
+        _store(k, i, st, touching, ov, nx, ny, nz, X, mu, octp, it, t, L, Ri, origin, hist,
                touch, overlap, normal, point, status, iters)
     return failures
 

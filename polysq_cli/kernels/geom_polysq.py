@@ -85,7 +85,7 @@ def _accepts(X, Oi, Ri, ki, Oj, Rj, kj):
 
 @jit(inline="always")
 def contact_polysq(Oi, Ri, semi_i, n1i, n2i, Oj, Rj, semi_j, n1j, n2j, warm, Xw, muw, octw,
-                   tol, max_iter):
+                   tw, tol, max_iter):
     """Contact of two poly-superquadrics (normalised lengths, see geom_sq).
 
     Order: without a warm start the no-contact certificates of geom_sq (body boxes, centre
@@ -94,17 +94,18 @@ def contact_polysq(Oi, Ri, semi_i, n1i, n2i, Oj, Rj, semi_j, n1j, n2j, warm, Xw,
     octant-box SAT (a second certificate) and Newton per surviving octant pair, the pair holding
     the segment guess first, accepting the first solution that passes the octant check;
     finally the rescue of geom_sq (separation along the last normal, else the dual solve on the
-    piecewise gauge). ``warm``/``Xw``/``muw``/``octw`` come from the contact history
-    (octw = 8 ki + kj).
+    piecewise gauge). ``warm``/``Xw``/``muw``/``octw``/``tw`` come from the contact history
+    (octw = 8 ki + kj; tw the common gauge at Xw, 0: unknown).
 
     Returns (status, touching, overlap, nx, ny, nz, X, mu, oct_pair, iterations, pairs_tried,
-    gap), gap > 0 the separation proven for a pair apart (normalised; 0 when none was measured).
+    gap, t), gap > 0 the separation proven for a pair apart (normalised; 0 when none was
+    measured), t the common gauge at X when solved (the next warm start's tw; 0: none).
     """
     gap = 0.0
     if not warm:
         sep, gap = no_contact(Oi, Ri, semi_i, n1i, n2i, Oj, Rj, semi_j, n1j, n2j)
         if sep:
-            return CONVERGED, False, 0.0, 0.0, 0.0, 0.0, Oi, math.nan, -1, 0, 0, gap
+            return CONVERGED, False, 0.0, 0.0, 0.0, 0.0, Oi, math.nan, -1, 0, 0, gap, 0.0
     iters = 0
     tried = 0
     found = -1
@@ -120,8 +121,8 @@ def contact_polysq(Oi, Ri, semi_i, n1i, n2i, Oj, Rj, semi_j, n1j, n2j, warm, Xw,
     if warm and octw >= 0:
         tried += 1
         st, Xs, mus, ts, it, Gs, tjs = midway_solve(Oi, Ri, semi_i, n1i, n2i, octw // 8, Oj, Rj,
-                                                    semi_j, n1j, n2j, octw % 8, Xw, muw, tol,
-                                                    max_iter)
+                                                    semi_j, n1j, n2j, octw % 8, Xw, muw, tw,
+                                                    tol, max_iter)
         iters += it
         X = Xs
         mu = mus
@@ -134,7 +135,8 @@ def contact_polysq(Oi, Ri, semi_i, n1i, n2i, Oj, Rj, semi_j, n1j, n2j, warm, Xw,
     if found < 0:
         mask = surviving_octant_pairs(Oi, Ri, semi_i, Oj, Rj, semi_j)
         if mask == 0:
-            return CONVERGED, False, 0.0, 0.0, 0.0, 0.0, Oi, math.nan, -1, iters, tried, 0.0
+            return (CONVERGED, False, 0.0, 0.0, 0.0, 0.0, Oi, math.nan, -1, iters, tried, 0.0,
+                    0.0)
         seg = segment_guess(Oi, Ri, semi_i, n1i, n2i, Oj, Rj, semi_j, n1j, n2j)
         if tried == 0:
             X = seg
@@ -154,7 +156,8 @@ def contact_polysq(Oi, Ri, semi_i, n1i, n2i, Oj, Rj, semi_j, n1j, n2j, warm, Xw,
             guess = Xw if warm else seg
             st, Xs, mus, ts, it, Gs, tjs = midway_solve(Oi, Ri, semi_i, n1i, n2i, p // 8, Oj, Rj,
                                                         semi_j, n1j, n2j, p % 8, guess,
-                                                        muw if warm else -1.0, tol, max_iter)
+                                                        muw if warm else -1.0,
+                                                        tw if warm else 0.0, tol, max_iter)
             iters += it
             X = Xs
             mu = mus
@@ -171,18 +174,18 @@ def contact_polysq(Oi, Ri, semi_i, n1i, n2i, Oj, Rj, semi_j, n1j, n2j, warm, Xw,
                                          n1j, n2j, -1, seg, tol, max_iter)
         iters += it
         if sep:
-            return CONVERGED, False, 0.0, 0.0, 0.0, 0.0, X, mu, -1, iters, tried, gap
+            return CONVERGED, False, 0.0, 0.0, 0.0, 0.0, X, mu, -1, iters, tried, gap, 0.0
         if t < 0.0:
-            return MAX_ITER, False, 0.0, 0.0, 0.0, 0.0, X, mu, -1, iters, tried, 0.0
+            return MAX_ITER, False, 0.0, 0.0, 0.0, 0.0, X, mu, -1, iters, tried, 0.0, 0.0
         status = CONVERGED
         xi, yi, zi = rot_apply_t(Ri, X[0] - Oi[0], X[1] - Oi[1], X[2] - Oi[2])
         xj, yj, zj = rot_apply_t(Rj, X[0] - Oj[0], X[1] - Oj[1], X[2] - Oj[2])
         found = 8 * octant_of(xi, yi, zi) + octant_of(xj, yj, zj)
     if t >= 1.0:
         gap = separation_at(X, Oi, Ri, semi_i, n1i, n2i, Oj, Rj, semi_j, n1j, n2j)
-        return status, False, 0.0, 0.0, 0.0, 0.0, X, mu, found, iters, tried, gap
+        return status, False, 0.0, 0.0, 0.0, 0.0, X, mu, found, iters, tried, gap, t
     ok, overlap, nx, ny, nz = contact_at(solved, X, G, t, tj, Oi, Ri, semi_i, n1i, n2i, Oj, Rj,
                                          semi_j, n1j, n2j)
     if not ok:
-        return MAX_ITER, False, 0.0, 0.0, 0.0, 0.0, X, mu, found, iters, tried, 0.0
-    return status, True, overlap, nx, ny, nz, X, mu, found, iters, tried, 0.0
+        return MAX_ITER, False, 0.0, 0.0, 0.0, 0.0, X, mu, found, iters, tried, 0.0, 0.0
+    return status, True, overlap, nx, ny, nz, X, mu, found, iters, tried, 0.0, t

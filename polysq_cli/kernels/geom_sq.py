@@ -249,7 +249,7 @@ def _stalled(step, r1sq, gsq, r2, qi):
 
 @jit(inline="always")
 def midway_solve(Oi, Ri, semi_i, n1i, n2i, oct_i, Oj, Rj, semi_j, n1j, n2j, oct_j,
-                 X0, mu0, tol, max_iter):
+                 X0, mu0, t0, tol, max_iter):
     """Newton solve of the midway-point system from the guess (X0, mu0).
 
     The system is written with q = g^2 (``_q_world``): grad q_i + mu grad q_j = 0,
@@ -263,6 +263,9 @@ def midway_solve(Oi, Ri, semi_i, n1i, n2i, oct_i, Oj, Rj, semi_j, n1j, n2j, oct_
     n1i, n2i, n1j, n2j : blockiness.
     oct_i, oct_j : piece selectors (-1 piecewise, 0..7 fixed octant).
     X0 : 3-tuple initial point; mu0 : initial multiplier (<= 0: estimated from the gradients).
+    t0 : the common gauge at X0 when known (a warm start's, from the history), from which
+         the general solve takes the first roots of both bodies (``shapefn._root``; the
+         series falls back to pow where a gauge at X0 is not near it); 0: unknown.
     tol : convergence tolerance on the residual (relative, dimensionless).
     max_iter : iteration cap.
 
@@ -293,18 +296,19 @@ def midway_solve(Oi, Ri, semi_i, n1i, n2i, oct_i, Oj, Rj, semi_j, n1j, n2j, oct_
         aj, bj, cj = piece_axes(0.0, 0.0, 0.0, semi_j, oct_j)
         return _quadratic_midway(Oi, Ri, ai, bi, ci, Oj, Rj, aj, bj, cj, X0, mu0, tol, max_iter)
     return _general_midway(Oi, Ri, semi_i, n1i, n2i, oct_i, Oj, Rj, semi_j, n1j, n2j, oct_j, X0,
-                           mu0, tol, max_iter)
+                           mu0, t0, tol, max_iter)
 
 
 @jit
 def _general_midway(Oi, Ri, semi_i, n1i, n2i, oct_i, Oj, Rj, semi_j, n1j, n2j, oct_j,
-                   X0, mu0, tol, max_iter):
+                   X0, mu0, t0, tol, max_iter):
     """``midway_solve`` for any other pair of pieces."""
     X = X0
+    q0 = t0 * t0
     qi, ix, iy, iz, ixx, iyy, izz, ixy, ixz, iyz = _q_world(X, Oi, Ri, semi_i, n1i, n2i, oct_i,
-                                                            0.0)
+                                                            q0)
     qj, jx, jy, jz, jxx, jyy, jzz, jxy, jxz, jyz = _q_world(X, Oj, Rj, semi_j, n1j, n2j, oct_j,
-                                                            0.0)
+                                                            q0)
     mu = _first_mu(mu0, ix, iy, iz, jx, jy, jz)
     for it in range(max_iter):
         r1sq, r2, phi, gsq = _residual(ix, iy, iz, jx, jy, jz, qi, qj, mu)
@@ -688,7 +692,7 @@ def separation_at(X, Oi, Ri, semi_i, n1i, n2i, Oj, Rj, semi_j, n1j, n2j):
 
 
 @jit(inline="always")
-def contact_sq(Oi, Ri, semi_i, n1i, n2i, Oj, Rj, semi_j, n1j, n2j, warm, Xw, muw, tol,
+def contact_sq(Oi, Ri, semi_i, n1i, n2i, Oj, Rj, semi_j, n1j, n2j, warm, Xw, muw, tw, tol,
                max_iter):
     """Contact of two symmetric superquadrics (classes ELLIPSOID and SQ): one body each, no
     octant logic; ellipsoids take the integer-power branch of the shape functions.
@@ -702,14 +706,16 @@ def contact_sq(Oi, Ri, semi_i, n1i, n2i, Oj, Rj, semi_j, n1j, n2j, warm, Xw, muw
     (Measured: settled beds of 1500 cube-like bodies 14 % and ellipsoids 12 % faster per step.)
     All lengths are normalised by the caller.
 
-    Returns (status, touching, overlap, nx, ny, nz, X, mu, iterations, gap), gap > 0 the
-    separation proven for a pair apart (normalised; 0 when none was measured).
+    ``tw``: the warm start's common gauge (``midway_solve``'s t0; 0: unknown).
+    Returns (status, touching, overlap, nx, ny, nz, X, mu, iterations, gap, t), gap > 0 the
+    separation proven for a pair apart (normalised; 0 when none was measured), t the common
+    gauge at X when solved (the next warm start's tw; 0: none).
     """
     gap = 0.0
     if not warm:
         sep, gap = no_contact(Oi, Ri, semi_i, n1i, n2i, Oj, Rj, semi_j, n1j, n2j)
         if sep:
-            return CONVERGED, False, 0.0, 0.0, 0.0, 0.0, Oi, math.nan, 0, gap
+            return CONVERGED, False, 0.0, 0.0, 0.0, 0.0, Oi, math.nan, 0, gap, 0.0
     iters = 0
     status = MAX_ITER
     X = Oi
@@ -719,13 +725,14 @@ def contact_sq(Oi, Ri, semi_i, n1i, n2i, Oj, Rj, semi_j, n1j, n2j, warm, Xw, muw
     tj = 2.0
     if warm:
         status, X, mu, t, it, G, tj = midway_solve(Oi, Ri, semi_i, n1i, n2i, 0, Oj, Rj, semi_j,
-                                                   n1j, n2j, 0, Xw, muw, tol, max_iter)
+                                                   n1j, n2j, 0, Xw, muw, tw, tol, max_iter)
         iters += it
     seg = X  # the segment point is only needed (and computed) when the warm start fails
     if status != CONVERGED:
         seg = segment_guess(Oi, Ri, semi_i, n1i, n2i, Oj, Rj, semi_j, n1j, n2j)
         status, X, mu, t, it, G, tj = midway_solve(Oi, Ri, semi_i, n1i, n2i, 0, Oj, Rj, semi_j,
-                                                   n1j, n2j, 0, seg, -1.0, tol, max_iter)
+                                                   n1j, n2j, 0, seg, -1.0, 0.0, tol,
+                                                   max_iter)
         iters += it
     solved = status == CONVERGED  # X, G, t, tj from midway_solve
     if not solved:
@@ -733,19 +740,19 @@ def contact_sq(Oi, Ri, semi_i, n1i, n2i, Oj, Rj, semi_j, n1j, n2j, warm, Xw, muw
                                          n1j, n2j, 0, seg, tol, max_iter)
         iters += it
         if sep:
-            return CONVERGED, False, 0.0, 0.0, 0.0, 0.0, X, mu, iters, gap
+            return CONVERGED, False, 0.0, 0.0, 0.0, 0.0, X, mu, iters, gap, 0.0
         status = CONVERGED if finite(t) else MAX_ITER
         if t < 0.0:
-            return MAX_ITER, False, 0.0, 0.0, 0.0, 0.0, X, mu, iters, 0.0
+            return MAX_ITER, False, 0.0, 0.0, 0.0, 0.0, X, mu, iters, 0.0, 0.0
     if t >= 1.0:
         gap = separation_at(X, Oi, Ri, semi_i, n1i, n2i, Oj, Rj, semi_j, n1j, n2j) \
             if status == CONVERGED else 0.0
-        return status, False, 0.0, 0.0, 0.0, 0.0, X, mu, iters, gap
+        return status, False, 0.0, 0.0, 0.0, 0.0, X, mu, iters, gap, t
     ok, overlap, nx, ny, nz = contact_at(solved, X, G, t, tj, Oi, Ri, semi_i, n1i, n2i, Oj, Rj,
                                          semi_j, n1j, n2j)
     if not ok:
-        return MAX_ITER, False, 0.0, 0.0, 0.0, 0.0, X, mu, iters, 0.0
-    return status, True, overlap, nx, ny, nz, X, mu, iters, 0.0
+        return MAX_ITER, False, 0.0, 0.0, 0.0, 0.0, X, mu, iters, 0.0, 0.0
+    return status, True, overlap, nx, ny, nz, X, mu, iters, 0.0, t
 
 
 @jit

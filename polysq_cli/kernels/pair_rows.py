@@ -24,7 +24,7 @@ Springs (H_SHEAR_*, H_ROLL_*) are cleared on rows that do not touch, as ``law_he
 clears them; H_WARM is the geometry's (the fused pass keeps it 0, as ``geom_sphere_sphere``
 does). The fused pass reads touch first: a row that did not touch at its last evaluation has
 zero springs already and is not cleared again. Clearing them is what cost most on the rows
-apart: their history rows (13 columns, megabytes in a large bed) are otherwise never loaded.
+apart: their history rows (14 columns, megabytes in a large bed) are otherwise never loaded.
 So on entry touch[k] must be True wherever the row's springs may be non-zero: the caller sets
 every row True when the pair list or its arrays are new (``engine.forces``).
 

@@ -57,8 +57,9 @@ Q_OV = 41  # overlap, normalised
 Q_XL = 42  # midway point in body i's frame (normalised): the next warm start, 3 columns
 Q_MU = 45  # multiplier at the midway point
 Q_IT = 46  # Newton iterations (0 or 1)
-Q_QUEUE = 47  # rows handed back to the row path (geom_pairs), as doubles
-Q_COLUMNS = 48
+Q_T = 47  # common gauge at the midway point
+Q_QUEUE = 48  # rows handed back to the row path (geom_pairs), as doubles
+Q_COLUMNS = 49
 
 
 @jit(inline="always")
@@ -198,3 +199,4 @@ def quadratic_block(qb, tol, max_iter):
         qb[(Q_XL + 2) * Q_BLOCK + t] = z
         qb[Q_MU * Q_BLOCK + t] = mu
         qb[Q_IT * Q_BLOCK + t] = 0.0 if at_start else 1.0
+        qb[Q_T * Q_BLOCK + t] = gi

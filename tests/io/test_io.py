@@ -19,7 +19,7 @@ from polysq_cli.engine.step import advance, prime
 from polysq_cli.io import (SeriesWriter, TrajectoryWriter, checkpoint_info, latest_checkpoint,
                            load_checkpoint, read_trajectory, save_checkpoint)
 from polysq_cli.io import checkpoint as ckpt_module
-from polysq_cli.kernels.constants import H_SEP, N_HIST
+from polysq_cli.kernels.constants import H_GAUGE, H_SEP, N_HIST
 from polysq_cli.shapes import Shape
 from polysq_cli.state.particles import DISCHARGED, WAITING
 from polysq_cli.state.walls import WallMesh, Walls
@@ -221,9 +221,30 @@ def test_refuses_foreign_damaged_and_mismatched_files(saved, tmp_path):
     assert "does not exist" in _refused(tmp_path / "missing.h5")
 
 
+def test_a_version_3_checkpoint_loads_without_warm_gauges(saved, tmp_path):
+    """Version 3 (before the warm-start gauge): 13 history columns. It loads with an empty
+    14th column (the first roots of a warm general solve then come from pow) and the rest as
+    saved, and the run goes on."""
+    scene, _, path = saved
+    old = tmp_path / "v3.h5"
+    shutil.copy(path, old)
+    with h5py.File(old, "r+") as f:
+        f.attrs["format_version"] = 3
+        for name in ("hist", "wall_hist", "mesh_hist"):
+            arr = f[f"contacts/{name}"][()]
+            del f[f"contacts/{name}"]
+            f[f"contacts/{name}"] = arr[:, :13]
+    fresh, _, _ = loaded(old)
+    c = fresh.contacts
+    assert c.hist.shape[1] == N_HIST == 14 and not c.hist[:, H_GAUGE].any()
+    assert same(c.hist[:, :13], scene.contacts.hist[:, :13])
+    advance(fresh, 20)
+    assert np.isfinite(fresh.particles.pos).all()
+
+
 def test_a_version_2_checkpoint_loads_without_certificates(saved, tmp_path):
     """Version 2 (before the separation certificates): 12 history columns and no paths. It
-    loads with an empty 13th column and untracked paths, and the run goes on."""
+    loads with empty columns from the 13th on and untracked paths, and the run goes on."""
     scene, _, path = saved
     assert scene.contacts.path is not None and (scene.contacts.hist[:, H_SEP] > 0).any()
     old = tmp_path / "v2.h5"

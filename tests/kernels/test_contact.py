@@ -307,8 +307,8 @@ def test_quadratic_solve_agrees_with_the_general_solve():
         X0 = segment_guess(Oi, Ri, si, 2.0, 2.0, Oj, Rj, sj, 2.0, 2.0)
         a = _quadratic_midway(Oi, Ri, *piece_axes(0.0, 0.0, 0.0, si, 0), Oj, Rj,
                               *piece_axes(0.0, 0.0, 0.0, sj, 0), X0, -1.0, 1e-10, 50)
-        b = _general_midway(Oi, Ri, si, 2.0, 2.0, 0, Oj, Rj, sj, 2.0, 2.0, 0, X0, -1.0, 1e-10,
-                            50)
+        b = _general_midway(Oi, Ri, si, 2.0, 2.0, 0, Oj, Rj, sj, 2.0, 2.0, 0, X0, -1.0, 0.0,
+                            1e-10, 50)
         sliver = 2 in (trial % 4, (trial // 4) % 4)
         if not sliver:
             assert a[0] == CONVERGED and b[0] == CONVERGED, (trial, a[0], b[0])
@@ -325,3 +325,43 @@ def test_quadratic_solve_agrees_with_the_general_solve():
         assert np.allclose(ga / np.linalg.norm(ga), gb / np.linalg.norm(gb), atol=1e-8), trial
         assert abs(a[4] - b[4]) <= 2, (trial, a[4], b[4])
     assert both >= 180
+
+
+@pytest.mark.parametrize("n", [6.0, 3.0, 2.5])
+def test_warm_gauge_gives_the_same_solve(n):
+    """A warm general solve given the last common gauge (its first roots by the series of
+    ``shapefn._root``) against the same solve without it (pow): the same contact to round-off
+    and the same iterations; for n = 2.5 (not whole) the gauge is not used at all."""
+    from polysq_cli.kernels.geom_sq import contact_sq
+    rng = make_rng("warm gauge", n)
+    semi = (0.45, 0.45, 0.35, 0.35, 0.3, 0.3)
+    solved = 0
+    for _ in range(60):
+        Ri = tuple(random_rotation(rng)[1].ravel())
+        Rj = np.array(random_rotation(rng)[1])
+        u = rng.normal(size=3)
+        Oj = u / np.linalg.norm(u) * rng.uniform(0.3, 0.8)
+        args = ((0.0, 0.0, 0.0), Ri, semi, n, n)
+        cold = contact_sq(*args, tuple(Oj), tuple(Rj.ravel()), semi, n, n, False,
+                          (0.0, 0.0, 0.0), -1.0, 0.0, 1e-12, 50)
+        if not (cold[0] == ST_CONVERGED and cold[1]):
+            continue
+        assert 0.0 < cold[10] < 1.0
+        # One step: j turned by 1e-5 rad about a random axis and shifted by 1e-6.
+        w = rng.normal(size=3) * 1e-5
+        K = np.array([[0, -w[2], w[1]], [w[2], 0, -w[0]], [-w[1], w[0], 0]])
+        Rj2 = tuple(((np.eye(3) + K) @ Rj).ravel())
+        Oj2 = tuple(Oj + rng.normal(size=3) * 1e-6)
+        ref = contact_sq(*args, Oj2, Rj2, semi, n, n, True, cold[6], cold[7], 0.0, 1e-12, 50)
+        near = contact_sq(*args, Oj2, Rj2, semi, n, n, True, cold[6], cold[7], cold[10],
+                          1e-12, 50)
+        assert near[0] == ref[0] == ST_CONVERGED and near[1] and ref[1]
+        assert near[8] == ref[8] <= 2
+        assert np.allclose(near[6], ref[6], rtol=0, atol=1e-13)
+        assert np.allclose(near[3:6], ref[3:6], rtol=0, atol=1e-12)
+        assert abs(near[2] - ref[2]) <= 1e-13 + 1e-9 * abs(ref[2])
+        assert abs(near[10] - ref[10]) <= 1e-14
+        if n == 2.5:
+            assert near == ref
+        solved += 1
+    assert solved >= 20

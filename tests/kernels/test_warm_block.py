@@ -48,9 +48,9 @@ def solve(poly, si, sj, Ri, Rj, Oj, warm=None):
     args = ((0.0, 0.0, 0.0), tuple(Ri.ravel()), si, 2.0, 2.0, tuple(Oj), tuple(Rj.ravel()), sj,
             2.0, 2.0, warm is not None, tuple(X0), mu0)
     if poly:
-        r = contact_polysq(*args, octs, TOL, 50)
+        r = contact_polysq(*args, octs, 0.0, TOL, 50)
         return r[0], r[1], r[2], np.array(r[3:6]), np.array(r[6]), r[7], r[9], r[8]
-    r = contact_sq(*args, TOL, 50)
+    r = contact_sq(*args, 0.0, TOL, 50)
     return r[0], r[1], r[2], np.array(r[3:6]), np.array(r[6]), r[7], r[8], -1
 
 
