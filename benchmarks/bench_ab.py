@@ -37,7 +37,8 @@ from polysq_cli.kernels.constants import N_HIST
 with open(sys.argv[1], "rb") as f:
     scene = pickle.load(f)
 # A bed pickled by a tree of another history layout: its columns fitted to this tree's
-# (new columns empty: no warm-start gauge; the 20 steps below fill them).
+# (new columns empty: no warm-start gauge; the 20 steps below fill them). bench_throughput's
+# fit_histories, written out here: the child runs the other tree, whose copy may lack it.
 for name in ("hist", "wall_hist", "mesh_hist"):
     h = getattr(scene.contacts, name)
     if h.shape[1] != N_HIST:
