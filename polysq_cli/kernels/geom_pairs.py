@@ -93,16 +93,22 @@ def _store(k, i, st, touching, ov, nx, ny, nz, X, mu, octp, it, t, L, Ri, origin
     point[k, 1] = origin[i, 1] + X[1] * L
     point[k, 2] = origin[i, 2] + X[2] * L
     if st == ST_CONVERGED and finite(mu):
-        lx, ly, lz = rot_apply_t(Ri, X[0] * L, X[1] * L, X[2] * L)
-        hist[k, H_X0_X] = lx
-        hist[k, H_X0_Y] = ly
-        hist[k, H_X0_Z] = lz
-        hist[k, H_MU] = mu
-        hist[k, H_OCT] = octp
-        hist[k, H_GAUGE] = t if finite(t) and t > 0.0 else 0.0
-        hist[k, H_WARM] = 1.0
+        _keep_warm(k, hist, rot_apply_t(Ri, X[0] * L, X[1] * L, X[2] * L), mu, octp, t)
     else:
         hist[k, H_WARM] = 0.0
+
+
+@jit(inline="always")
+def _keep_warm(k, hist, x0, mu, octp, t):
+    """Row k's next warm start: the midway point x0 in body i's frame (m), its multiplier,
+    octant pair and common gauge (0 where not a positive number)."""
+    hist[k, H_X0_X] = x0[0]
+    hist[k, H_X0_Y] = x0[1]
+    hist[k, H_X0_Z] = x0[2]
+    hist[k, H_MU] = mu
+    hist[k, H_OCT] = octp
+    hist[k, H_GAUGE] = t if finite(t) and t > 0.0 else 0.0
+    hist[k, H_WARM] = 1.0
 
 
 @jit(inline="always")
@@ -207,13 +213,10 @@ def _quadratic_flush(qb, cnt, tol, max_iter, pair_i, origin, hist, touch, overla
         for d in range(3):
             normal[k, d] = lane[(Q_N + d) * Q_BLOCK]
             point[k, d] = origin[i, d] + lane[(Q_X + d) * Q_BLOCK] * L
-        hist[k, H_X0_X] = lane[Q_XL * Q_BLOCK] * L
-        hist[k, H_X0_Y] = lane[(Q_XL + 1) * Q_BLOCK] * L
-        hist[k, H_X0_Z] = lane[(Q_XL + 2) * Q_BLOCK] * L
-        hist[k, H_MU] = lane[Q_MU * Q_BLOCK]
-        hist[k, H_OCT] = max(lane[Q_OCT * Q_BLOCK], 0.0)  # symmetric bodies: 0, as _store
-        hist[k, H_GAUGE] = lane[Q_T * Q_BLOCK]
-        hist[k, H_WARM] = 1.0
+        # Symmetric bodies keep octant pair 0, as _store.
+        _keep_warm(k, hist, (lane[Q_XL * Q_BLOCK] * L, lane[(Q_XL + 1) * Q_BLOCK] * L,
+                             lane[(Q_XL + 2) * Q_BLOCK] * L), lane[Q_MU * Q_BLOCK],
+                   max(lane[Q_OCT * Q_BLOCK], 0.0), lane[Q_T * Q_BLOCK])
         hist[k, H_SEP] = 0.0  # a touching pair proves no separation (_certify's 0)
     return queued
 

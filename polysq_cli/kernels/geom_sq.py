@@ -91,9 +91,9 @@ def gauge_grad_world(X, O, R, semi, n1, n2, oct_code):
 
 
 @jit
-def _q_world(X, O, R, semi, n1, n2, oct_code, q0):
+def _q_world(X, O, R, semi, n1, n2, oct_code, g0):
     """q = g^2 with its world gradient and Hessian (xx, yy, zz, xy, xz, yz) at the world point
-    X; q0 > 0 the q of a point near X (0: none), whose gauge gives the root
+    X; g0 > 0 the gauge of a point near X (0: none), from which the root is taken
     (``shapefn._root``). The square has the same level sets as g but is strictly convex along
     rays (the Hessian of g is singular radially), and is exactly quadratic for ellipsoids,
     where Newton then needs one step for given mu. (Other pieces: hess q = 2 g hess g + 2 grad
@@ -107,8 +107,7 @@ def _q_world(X, O, R, semi, n1, n2, oct_code, q0):
         gx, gy, gz = rot_apply(R, lx, ly, lz)
         wxx, wyy, wzz, wxy, wxz, wyz = rot_diagonal(R, hxx, hyy, hzz)
         return q, gx, gy, gz, wxx, wyy, wzz, wxy, wxz, wyz
-    g, lx, ly, lz, hxx, hyy, hzz, hxy, hxz, hyz = gauge_hess_near(x, y, z, a, b, c, n1, n2,
-                                                                  math.sqrt(max(q0, 0.0)))
+    g, lx, ly, lz, hxx, hyy, hzz, hxy, hxz, hyz = gauge_hess_near(x, y, z, a, b, c, n1, n2, g0)
     gx, gy, gz = rot_apply(R, lx, ly, lz)
     # H_w = R H R^T, with M = R H first.
     m00 = R[0] * hxx + R[1] * hxy + R[2] * hxz
@@ -152,12 +151,12 @@ def solve_sym3(axx, ayy, azz, axy, axz, ayz, bx, by, bz):
 
 
 @jit
-def _q_grad_world(X, O, R, semi, n1, n2, oct_code, q0):
-    """q = g^2 and its world gradient at X, no Hessian, X near a point where q = q0 (the line
+def _q_grad_world(X, O, R, semi, n1, n2, oct_code, g0):
+    """q = g^2 and its world gradient at X, no Hessian, X near a point of gauge g0 (the line
     search's start: ``shapefn.sq_q_grad``)."""
     x, y, z = rot_apply_t(R, X[0] - O[0], X[1] - O[1], X[2] - O[2])
     a, b, c = piece_axes(x, y, z, semi, oct_code)
-    q, lx, ly, lz = sq_q_grad(x, y, z, a, b, c, n1, n2, q0)
+    q, lx, ly, lz = sq_q_grad(x, y, z, a, b, c, n1, n2, g0)
     gx, gy, gz = rot_apply(R, lx, ly, lz)
     return q, gx, gy, gz
 
@@ -304,11 +303,10 @@ def _general_midway(Oi, Ri, semi_i, n1i, n2i, oct_i, Oj, Rj, semi_j, n1j, n2j, o
                    X0, mu0, t0, tol, max_iter):
     """``midway_solve`` for any other pair of pieces."""
     X = X0
-    q0 = t0 * t0
     qi, ix, iy, iz, ixx, iyy, izz, ixy, ixz, iyz = _q_world(X, Oi, Ri, semi_i, n1i, n2i, oct_i,
-                                                            q0)
+                                                            t0)
     qj, jx, jy, jz, jxx, jyy, jzz, jxy, jxz, jyz = _q_world(X, Oj, Rj, semi_j, n1j, n2j, oct_j,
-                                                            q0)
+                                                            t0)
     mu = _first_mu(mu0, ix, iy, iz, jx, jy, jz)
     for it in range(max_iter):
         r1sq, r2, phi, gsq = _residual(ix, iy, iz, jx, jy, jz, qi, qj, mu)
@@ -320,9 +318,9 @@ def _general_midway(Oi, Ri, semi_i, n1i, n2i, oct_i, Oj, Rj, semi_j, n1j, n2j, o
             # The start's Hessians came with its gradients; a later iteration takes them here,
             # with q and the gradient again (the roots from the line search's, at X).
             qi, ix, iy, iz, ixx, iyy, izz, ixy, ixz, iyz = _q_world(X, Oi, Ri, semi_i, n1i, n2i,
-                                                                    oct_i, qi)
+                                                                    oct_i, math.sqrt(qi))
             qj, jx, jy, jz, jxx, jyy, jzz, jxy, jxz, jyz = _q_world(X, Oj, Rj, semi_j, n1j, n2j,
-                                                                    oct_j, qj)
+                                                                    oct_j, math.sqrt(qj))
         ok, dx, dy, dz, dmu, step, alpha = _newton_step(
             ix, iy, iz, jx, jy, jz, qi, qj, mu, ixx + mu * jxx, iyy + mu * jyy, izz + mu * jzz,
             ixy + mu * jxy, ixz + mu * jxz, iyz + mu * jyz)
@@ -331,13 +329,13 @@ def _general_midway(Oi, Ri, semi_i, n1i, n2i, oct_i, Oj, Rj, semi_j, n1j, n2j, o
         if _stalled(step, r1sq, gsq, r2, qi):
             return CONVERGED, X, mu, math.sqrt(qi), it, (ix, iy, iz), math.sqrt(qj)
         # Backtrack on |residual|^2 (the trial points' roots from the start's).
-        qi0 = qi
-        qj0 = qj
+        gi0 = math.sqrt(qi)
+        gj0 = math.sqrt(qj)
         for _ in range(30):
             Xn = (X[0] + alpha * dx, X[1] + alpha * dy, X[2] + alpha * dz)
             mun = mu + alpha * dmu
-            qi, ix, iy, iz = _q_grad_world(Xn, Oi, Ri, semi_i, n1i, n2i, oct_i, qi0)
-            qj, jx, jy, jz = _q_grad_world(Xn, Oj, Rj, semi_j, n1j, n2j, oct_j, qj0)
+            qi, ix, iy, iz = _q_grad_world(Xn, Oi, Ri, semi_i, n1i, n2i, oct_i, gi0)
+            qj, jx, jy, jz = _q_grad_world(Xn, Oj, Rj, semi_j, n1j, n2j, oct_j, gj0)
             if _descends(ix, iy, iz, jx, jy, jz, qi, qj, mun, alpha, phi):
                 break
             alpha *= 0.5

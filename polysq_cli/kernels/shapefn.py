@@ -199,9 +199,9 @@ def ellipsoid_q_hess(x, y, z, a, b, c):
 
 
 @jit
-def sq_q_grad(x, y, z, a, b, c, n1, n2, q0):
-    """q = g^2 and its gradient in the local frame: (q, qx, qy, qz), gradient in 1/m; q0 > 0
-    the q of a nearby point (a line search's start; 0: none), from whose gauge the root is
+def sq_q_grad(x, y, z, a, b, c, n1, n2, g0):
+    """q = g^2 and its gradient in the local frame: (q, qx, qy, qz), gradient in 1/m; g0 > 0
+    the gauge of a nearby point (a line search's start; 0: none), from which the root is
     taken (``_root``).
 
     q has the level sets of g and is what the midway solve works with (geom_sq). For
@@ -211,7 +211,7 @@ def sq_q_grad(x, y, z, a, b, c, n1, n2, q0):
     if n1 == 2.0 and n2 == 2.0:
         q, qx, qy, qz, _, _, _ = ellipsoid_q_hess(x, y, z, a, b, c)
         return q, qx, qy, qz
-    g, gx, gy, gz = _gauge_grad(x, y, z, a, b, c, n1, n2, math.sqrt(max(q0, 0.0)))
+    g, gx, gy, gz = _gauge_grad(x, y, z, a, b, c, n1, n2, g0)
     t = 2.0 * g
     return g * g, t * gx, t * gy, t * gz
 

@@ -221,20 +221,28 @@ def test_refuses_foreign_damaged_and_mismatched_files(saved, tmp_path):
     assert "does not exist" in _refused(tmp_path / "missing.h5")
 
 
+def _older(path, tmp_path, version, columns, dropped=()):
+    """A copy of checkpoint ``path`` written as format ``version`` would have been: its
+    contact histories cut to ``columns`` and the ``dropped`` contact arrays removed."""
+    old = tmp_path / f"v{version}.h5"
+    shutil.copy(path, old)
+    with h5py.File(old, "r+") as f:
+        f.attrs["format_version"] = version
+        for name in ("hist", "wall_hist", "mesh_hist"):
+            arr = f[f"contacts/{name}"][()]
+            del f[f"contacts/{name}"]
+            f[f"contacts/{name}"] = arr[:, :columns]
+        for name in dropped:
+            del f[f"contacts/{name}"]
+    return old
+
+
 def test_a_version_3_checkpoint_loads_without_warm_gauges(saved, tmp_path):
     """Version 3 (before the warm-start gauge): 13 history columns. It loads with an empty
     14th column (the first roots of a warm general solve then come from pow) and the rest as
     saved, and the run goes on."""
     scene, _, path = saved
-    old = tmp_path / "v3.h5"
-    shutil.copy(path, old)
-    with h5py.File(old, "r+") as f:
-        f.attrs["format_version"] = 3
-        for name in ("hist", "wall_hist", "mesh_hist"):
-            arr = f[f"contacts/{name}"][()]
-            del f[f"contacts/{name}"]
-            f[f"contacts/{name}"] = arr[:, :13]
-    fresh, _, _ = loaded(old)
+    fresh, _, _ = loaded(_older(path, tmp_path, 3, 13))
     c = fresh.contacts
     assert c.hist.shape[1] == N_HIST == 14 and not c.hist[:, H_GAUGE].any()
     assert same(c.hist[:, :13], scene.contacts.hist[:, :13])
@@ -247,17 +255,7 @@ def test_a_version_2_checkpoint_loads_without_certificates(saved, tmp_path):
     loads with empty columns from the 13th on and untracked paths, and the run goes on."""
     scene, _, path = saved
     assert scene.contacts.path is not None and (scene.contacts.hist[:, H_SEP] > 0).any()
-    old = tmp_path / "v2.h5"
-    shutil.copy(path, old)
-    with h5py.File(old, "r+") as f:
-        f.attrs["format_version"] = 2
-        for name in ("hist", "wall_hist", "mesh_hist"):
-            arr = f[f"contacts/{name}"][()]
-            del f[f"contacts/{name}"]
-            f[f"contacts/{name}"] = arr[:, :12]
-        for name in ("path", "path_origin", "path_rot"):
-            del f[f"contacts/{name}"]
-    fresh, _, _ = loaded(old)
+    fresh, _, _ = loaded(_older(path, tmp_path, 2, 12, ("path", "path_origin", "path_rot")))
     c = fresh.contacts
     assert c.path is None and c.hist.shape[1] == N_HIST and not c.hist[:, H_SEP].any()
     assert same(c.hist[:, :12], scene.contacts.hist[:, :12])

@@ -70,21 +70,21 @@ def test_squared_gauge_gradient_matches_finite_differences(n1, n2):
 
 @pytest.mark.parametrize("n1,n2", [(2, 6), (6, 6), (4, 3), (10, 10), (3.5, 7), (32, 2)])
 def test_squared_gauge_near_a_known_point_agrees_with_pow(n1, n2):
-    """``sq_q_grad`` given the q of a nearby point (a line search's start) and
-    ``gauge_hess_near`` given its gauge, whose root comes from that point's by a series where
+    """``sq_q_grad`` and ``gauge_hess_near`` given the gauge of a nearby point (a line
+    search's start), whose root comes from that point's by a series where
     T moved by less than ROOT_SERIES (n1 whole): the same values as with pow to a few ulp,
     near and farther (where pow is taken)."""
     a, b, c = 1.3, 0.7, 1.9
     for _ in range(60):
         p = rng.normal(size=3)
-        q0 = sq_q_grad(*p, a, b, c, n1, n2, 0.0)[0]
+        g0 = math.sqrt(sq_q_grad(*p, a, b, c, n1, n2, 0.0)[0])
         for step in (1e-9, 1e-6, 1e-4, 1e-3, 1e-1):
             x = p + rng.normal(size=3) * step * np.linalg.norm(p)
             ref = np.array(sq_q_grad(*x, a, b, c, n1, n2, 0.0))
-            near = np.array(sq_q_grad(*x, a, b, c, n1, n2, q0))
+            near = np.array(sq_q_grad(*x, a, b, c, n1, n2, g0))
             assert np.allclose(near, ref, rtol=6e-16, atol=6e-16 * np.abs(ref).max()), (step,)
             ref = np.array(sq_gauge_hess(*x, a, b, c, n1, n2))
-            near = np.array(gauge_hess_near(*x, a, b, c, n1, n2, math.sqrt(q0)))
+            near = np.array(gauge_hess_near(*x, a, b, c, n1, n2, g0))
             # The gauge to an ulp or two; its Hessian's cancellations amplify that 1-ulp change.
             assert abs(near[0] - ref[0]) <= 4.5e-16 * ref[0], (step,)
             assert np.allclose(near, ref, rtol=0, atol=2e-14 * np.abs(ref).max()), (step,)
