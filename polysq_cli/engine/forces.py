@@ -24,6 +24,7 @@ from polysq_cli.kernels.broadphase import build_pairs
 from polysq_cli.kernels.constants import H_SEP, N_HIST, SPHERE
 from polysq_cli.kernels.geom_mesh import (N_FACE_VALUES, N_SLOT_VALUES, N_SLOTS, _topology,
                                           candidate_lists)
+from polysq_cli.kernels.geom_wall import plane_candidate_lists
 from polysq_cli.kernels.history import carry_history
 from polysq_cli.kernels.law_hertz_mindlin import B_COLUMNS, LAW_BLOCK
 from polysq_cli.kernels.pair_rows import N_PART_STATS
@@ -231,6 +232,16 @@ class _Run:
             self.build = (np.full((n, 3), np.nan), np.zeros(n, np.bool_))
         else:
             self.build = (c.origin_at_build, np.ascontiguousarray(c.active_at_build, np.bool_))
+        # The (particle, plane) pairs within reach until the next rebuild (none before a
+        # first build, which the first evaluation asks for).
+        pl = s.planes
+        if c.origin_at_build is None or c.origin_at_build.shape[0] != n:
+            cand = (np.zeros(0, np.int64), np.zeros(0, np.int64))
+        else:
+            cand = plane_candidate_lists(c.origin_at_build, s.particles.shape_id,
+                                         s.shapes.r_bound, c.active_at_build, pl.point,
+                                         pl.normal, pl.active, s.skin)
+        self.planes = self.planes[:5] + cand
         rows, start, law_rows = _class_rows(s, self.active, self.all_active)
         self.pairs = (c.pair_i, c.pair_j, c.hist, rows, start, law_rows) + certificate_paths(s)
         self.pscr = (_work(s, "touch", (m,), np.bool_), _work(s, "overlap", (m,)),

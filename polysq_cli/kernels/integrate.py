@@ -26,10 +26,16 @@ give the same bits on any number of threads. Inactive particles are not touched 
 import math
 
 import numba
+import numpy as np
 
 from polysq_cli.kernels._jit import jit
 from polysq_cli.kernels.quat import (equal_moments, quat_mul, quat_normalize, quat_to_rot, rot_apply,
                                     rot_apply_t, rot_diagonal)
+
+# Particles per task of the parallel loops. Fixed, so that which particles a vectorised loop
+# takes in its vector body and which in its scalar remainder (LLVM may contract their products
+# differently) does not depend on the thread count.
+CHUNK = 512
 
 
 @jit(inline="always")
@@ -132,6 +138,21 @@ def no_squish_rotate(dt, qw, qx, qy, qz, lx, ly, lz, i1, i2, i3):
 
 
 @jit(inline="always")
+def _isotropic_series(dt, qw, qx, qy, qz, lx, ly, lz, i_iso):
+    """(x2, q') of ``isotropic_rotate`` by its series, with x2 = (dt |L| / (2 I))^2: q' is the
+    turned, renormalised quaternion where x2 < 0.01 (no branch, no square root but the
+    normalisation's)."""
+    a = 0.5 * dt / i_iso
+    l2 = lx * lx + ly * ly + lz * lz
+    x2 = a * a * l2
+    c, sinc = cos_sinc_series(x2)
+    s = a * sinc
+    qw, qx, qy, qz = quat_mul(c, s * lx, s * ly, s * lz, qw, qx, qy, qz)
+    qw, qx, qy, qz = quat_normalize(qw, qx, qy, qz)
+    return x2, qw, qx, qy, qz
+
+
+@jit(inline="always")
 def isotropic_rotate(dt, qw, qx, qy, qz, lx, ly, lz, i_iso):
     """Exact free rotation of a body with equal principal moments (a sphere, a cube-like sq).
 
@@ -141,18 +162,16 @@ def isotropic_rotate(dt, qw, qx, qy, qz, lx, ly, lz, i_iso):
     returns the renormalised quaternion only. Exact (no splitting error), with one sine and
     cosine instead of NO_SQUISH's five sub-rotations, and for a stable step none at all: below
     theta/2 = 0.1 rad, cos(a |L|) and sin(a |L|) / |L| (a = dt / (2 I)) come from
-    ``cos_sinc_series`` of a^2 |L|^2, which needs no |L| and so no square root (L = 0 gives q).
+    ``cos_sinc_series`` of a^2 |L|^2, which needs no |L| and so no square root (L = 0 gives q;
+    ``_isotropic_series``).
     """
-    a = 0.5 * dt / i_iso
-    l2 = lx * lx + ly * ly + lz * lz
-    x2 = a * a * l2
+    x2, pw, px, py, pz = _isotropic_series(dt, qw, qx, qy, qz, lx, ly, lz, i_iso)
     if x2 < 0.01:
-        c, sinc = cos_sinc_series(x2)
-        s = a * sinc
-    else:
-        norm = math.sqrt(l2)
-        c = math.cos(a * norm)
-        s = math.sin(a * norm) / norm
+        return pw, px, py, pz
+    a = 0.5 * dt / i_iso
+    norm = math.sqrt(lx * lx + ly * ly + lz * lz)
+    c = math.cos(a * norm)
+    s = math.sin(a * norm) / norm
     qw, qx, qy, qz = quat_mul(c, s * lx, s * ly, s * lz, qw, qx, qy, qz)
     return quat_normalize(qw, qx, qy, qz)
 
@@ -193,6 +212,104 @@ def rotational_energy(qw, qx, qy, qz, lx, ly, lz, i1, i2, i3):
     return 0.5 * (bx * bx / i1 + by * by / i2 + bz * bz / i3)
 
 
+@jit
+def _first_half_range(dt, pos, vel, quat, angmom, force, torque, mass, inertia, active, gx, gy,
+                      gz):
+    """``integrate_first_half`` of the particles of a chunk, as flat views of their rows ((n, 3)
+    as (3 n,), (n, 4) as (4 n,)) from particle 0 on: constant strides and indices LLVM can see
+    are not negative (numba tests any other for wrapping) let it vectorise the loop. Indexing
+    the 2-d arrays, whose row stride is a run-time value, kept it scalar: the sphere bed's first
+    half ran 2.5 x slower.
+
+    The first loop has no branch: it kicks and drifts every particle, and turns the isotropic
+    ones whose rotation is in ``isotropic_rotate``'s series range (every sphere of a stable
+    step), with each store selected (an inactive particle's values are stored back unchanged).
+    The others (NO_SQUISH, or an isotropic body turning by more than 0.2 rad) are marked by
+    doubling their quaternion, which is exact, and the second loop, run only where some are
+    marked, halves it again and turns them as the scalar functions do."""
+    h = 0.5 * dt
+    marked = 0
+    n = mass.shape[0]
+    # Two loops: one loop over all seven arrays is not vectorised (LLVM tests every pair of
+    # arrays a loop writes and reads for overlap, up to a limit).
+    for k in range(n):
+        # Old and new values computed first, then each store selects one: numba compiles a
+        # conditional expression as a branch, and a branch computing the value (or loading the
+        # old one) is vectorised badly, if at all (2-4 x slower).
+        act = active[k]
+        inv_m = 1.0 / mass[k]
+        vx0, vy0, vz0 = vel[3 * k], vel[3 * k + 1], vel[3 * k + 2]
+        px0, py0, pz0 = pos[3 * k], pos[3 * k + 1], pos[3 * k + 2]
+        vx = vx0 + h * (force[3 * k] * inv_m + gx)
+        vy = vy0 + h * (force[3 * k + 1] * inv_m + gy)
+        vz = vz0 + h * (force[3 * k + 2] * inv_m + gz)
+        px = px0 + dt * vx
+        py = py0 + dt * vy
+        pz = pz0 + dt * vz
+        vel[3 * k] = vx if act else vx0
+        vel[3 * k + 1] = vy if act else vy0
+        vel[3 * k + 2] = vz if act else vz0
+        pos[3 * k] = px if act else px0
+        pos[3 * k + 1] = py if act else py0
+        pos[3 * k + 2] = pz if act else pz0
+    for k in range(n):
+        act = active[k]
+        lx0, ly0, lz0 = angmom[3 * k], angmom[3 * k + 1], angmom[3 * k + 2]
+        qw0, qx0, qy0, qz0 = quat[4 * k], quat[4 * k + 1], quat[4 * k + 2], quat[4 * k + 3]
+        lx = lx0 + h * torque[3 * k]
+        ly = ly0 + h * torque[3 * k + 1]
+        lz = lz0 + h * torque[3 * k + 2]
+        i1 = inertia[3 * k]
+        x2, qw, qx, qy, qz = _isotropic_series(dt, qw0, qx0, qy0, qz0, lx, ly, lz, i1)
+        done = equal_moments(i1, inertia[3 * k + 1], inertia[3 * k + 2]) & (x2 < 0.01)
+        left = act & (not done)
+        marked += np.int64(left)
+        f = 1.0 + np.float64(left)
+        mw = f * qw0
+        mx = f * qx0
+        my = f * qy0
+        mz = f * qz0
+        angmom[3 * k] = lx if act else lx0
+        angmom[3 * k + 1] = ly if act else ly0
+        angmom[3 * k + 2] = lz if act else lz0
+        turn = act & done
+        quat[4 * k] = qw if turn else mw
+        quat[4 * k + 1] = qx if turn else mx
+        quat[4 * k + 2] = qy if turn else my
+        quat[4 * k + 3] = qz if turn else mz
+    if marked == 0:
+        return
+    for k in range(n):
+        if not active[k]:
+            continue
+        qw = quat[4 * k]
+        qx = quat[4 * k + 1]
+        qy = quat[4 * k + 2]
+        qz = quat[4 * k + 3]
+        if not qw * qw + qx * qx + qy * qy + qz * qz > 2.0:
+            continue  # turned by the first loop (|q| = 1; a marked one has |q| = 2)
+        qw *= 0.5
+        qx *= 0.5
+        qy *= 0.5
+        qz *= 0.5
+        lx = angmom[3 * k]
+        ly = angmom[3 * k + 1]
+        lz = angmom[3 * k + 2]
+        i1 = inertia[3 * k]
+        if equal_moments(i1, inertia[3 * k + 1], inertia[3 * k + 2]):
+            qw, qx, qy, qz = isotropic_rotate(dt, qw, qx, qy, qz, lx, ly, lz, i1)
+        else:
+            A = quat_to_rot(qw, qx, qy, qz)
+            bx, by, bz = rot_apply_t(A, lx, ly, lz)
+            qw, qx, qy, qz, bx, by, bz = no_squish_rotate(dt, qw, qx, qy, qz, bx, by, bz, i1,
+                                                          inertia[3 * k + 1],
+                                                          inertia[3 * k + 2])
+        quat[4 * k] = qw
+        quat[4 * k + 1] = qx
+        quat[4 * k + 2] = qy
+        quat[4 * k + 3] = qz
+
+
 @jit(parallel=True)
 def integrate_first_half(dt, pos, vel, quat, angmom, force, torque, mass, inertia, active,
                          gravity):
@@ -223,46 +340,53 @@ def integrate_first_half(dt, pos, vel, quat, angmom, force, torque, mass, inerti
         Inactive particles are left untouched.
     gravity : 3-tuple of float or (3,) float64
         Gravitational acceleration, world frame, m/s^2 (adds mass * g to the force).
+
+    All (N, k) arrays C-contiguous. Runs over fixed chunks of ``CHUNK`` particles
+    (``_first_half_range``).
     """
-    h = 0.5 * dt
     gx = float(gravity[0])
     gy = float(gravity[1])
     gz = float(gravity[2])
-    for k in numba.prange(pos.shape[0]):
-        if not active[k]:
-            continue
+    n = pos.shape[0]
+    p = pos.reshape(-1)
+    v = vel.reshape(-1)
+    q = quat.reshape(-1)
+    L = angmom.reshape(-1)
+    f = force.reshape(-1)
+    t = torque.reshape(-1)
+    inert = inertia.reshape(-1)
+    for c in numba.prange((n + CHUNK - 1) // CHUNK):
+        a = c * CHUNK
+        b = min(n, a + CHUNK)
+        _first_half_range(dt, p[3 * a:3 * b], v[3 * a:3 * b], q[4 * a:4 * b], L[3 * a:3 * b],
+                          f[3 * a:3 * b], t[3 * a:3 * b], mass[a:b], inert[3 * a:3 * b],
+                          active[a:b], gx, gy, gz)
+
+
+@jit
+def _second_half_range(dt, vel, angmom, force, torque, mass, active, gx, gy, gz):
+    """``integrate_second_half`` of a chunk, on flat views, stores selected
+    (``_first_half_range``)."""
+    h = 0.5 * dt
+    for k in range(mass.shape[0]):
+        act = active[k]
         inv_m = 1.0 / mass[k]
-        vx = vel[k, 0] + h * (force[k, 0] * inv_m + gx)
-        vy = vel[k, 1] + h * (force[k, 1] * inv_m + gy)
-        vz = vel[k, 2] + h * (force[k, 2] * inv_m + gz)
-        vel[k, 0] = vx
-        vel[k, 1] = vy
-        vel[k, 2] = vz
-        pos[k, 0] += dt * vx
-        pos[k, 1] += dt * vy
-        pos[k, 2] += dt * vz
-        lx = angmom[k, 0] + h * torque[k, 0]
-        ly = angmom[k, 1] + h * torque[k, 1]
-        lz = angmom[k, 2] + h * torque[k, 2]
-        angmom[k, 0] = lx
-        angmom[k, 1] = ly
-        angmom[k, 2] = lz
-        qw = quat[k, 0]
-        qx = quat[k, 1]
-        qy = quat[k, 2]
-        qz = quat[k, 3]
-        i1 = inertia[k, 0]
-        if equal_moments(i1, inertia[k, 1], inertia[k, 2]):
-            qw, qx, qy, qz = isotropic_rotate(dt, qw, qx, qy, qz, lx, ly, lz, i1)
-        else:
-            A = quat_to_rot(qw, qx, qy, qz)
-            bx, by, bz = rot_apply_t(A, lx, ly, lz)
-            qw, qx, qy, qz, bx, by, bz = no_squish_rotate(dt, qw, qx, qy, qz, bx, by, bz, i1,
-                                                          inertia[k, 1], inertia[k, 2])
-        quat[k, 0] = qw
-        quat[k, 1] = qx
-        quat[k, 2] = qy
-        quat[k, 3] = qz
+        vx0, vy0, vz0 = vel[3 * k], vel[3 * k + 1], vel[3 * k + 2]
+        vx = vx0 + h * (force[3 * k] * inv_m + gx)
+        vy = vy0 + h * (force[3 * k + 1] * inv_m + gy)
+        vz = vz0 + h * (force[3 * k + 2] * inv_m + gz)
+        vel[3 * k] = vx if act else vx0
+        vel[3 * k + 1] = vy if act else vy0
+        vel[3 * k + 2] = vz if act else vz0
+    for k in range(mass.shape[0]):
+        act = active[k]
+        lx0, ly0, lz0 = angmom[3 * k], angmom[3 * k + 1], angmom[3 * k + 2]
+        lx = lx0 + h * torque[3 * k]
+        ly = ly0 + h * torque[3 * k + 1]
+        lz = lz0 + h * torque[3 * k + 2]
+        angmom[3 * k] = lx if act else lx0
+        angmom[3 * k + 1] = ly if act else ly0
+        angmom[3 * k + 2] = lz if act else lz0
 
 
 @jit(parallel=True)
@@ -288,20 +412,34 @@ def integrate_second_half(dt, vel, angmom, force, torque, mass, active, gravity)
     gravity : 3-tuple of float or (3,) float64
         Gravitational acceleration, world frame, m/s^2.
     """
-    h = 0.5 * dt
     gx = float(gravity[0])
     gy = float(gravity[1])
     gz = float(gravity[2])
-    for k in numba.prange(vel.shape[0]):
-        if not active[k]:
-            continue
-        inv_m = 1.0 / mass[k]
-        vel[k, 0] += h * (force[k, 0] * inv_m + gx)
-        vel[k, 1] += h * (force[k, 1] * inv_m + gy)
-        vel[k, 2] += h * (force[k, 2] * inv_m + gz)
-        angmom[k, 0] += h * torque[k, 0]
-        angmom[k, 1] += h * torque[k, 1]
-        angmom[k, 2] += h * torque[k, 2]
+    n = vel.shape[0]
+    v = vel.reshape(-1)
+    L = angmom.reshape(-1)
+    f = force.reshape(-1)
+    t = torque.reshape(-1)
+    for c in numba.prange((n + CHUNK - 1) // CHUNK):
+        a = c * CHUNK
+        b = min(n, a + CHUNK)
+        _second_half_range(dt, v[3 * a:3 * b], L[3 * a:3 * b], f[3 * a:3 * b], t[3 * a:3 * b],
+                           mass[a:b], active[a:b], gx, gy, gz)
+
+
+@jit
+def _angular_velocity_range(quat, angmom, inertia, omega, inv_inertia):
+    """``angular_velocity`` of a chunk, on flat views (``_first_half_range``)."""
+    for k in range(omega.shape[0] // 3):
+        w, W = body_angular_velocity(quat[4 * k], quat[4 * k + 1], quat[4 * k + 2],
+                                     quat[4 * k + 3], angmom[3 * k], angmom[3 * k + 1],
+                                     angmom[3 * k + 2], inertia[3 * k], inertia[3 * k + 1],
+                                     inertia[3 * k + 2])
+        omega[3 * k] = w[0]
+        omega[3 * k + 1] = w[1]
+        omega[3 * k + 2] = w[2]
+        for m in range(6):
+            inv_inertia[6 * k + m] = W[m]
 
 
 @jit(parallel=True)
@@ -324,14 +462,17 @@ def angular_velocity(quat, angmom, inertia, omega, inv_inertia):
     inv_inertia : (N, 6) float64, written
         W (xx, yy, zz, xy, xz, yz), 1/(kg m^2), world frame (every row).
     """
-    for k in numba.prange(quat.shape[0]):
-        w, W = body_angular_velocity(quat[k, 0], quat[k, 1], quat[k, 2], quat[k, 3],
-                                     angmom[k, 0], angmom[k, 1], angmom[k, 2], inertia[k, 0],
-                                     inertia[k, 1], inertia[k, 2])
-        for m in range(3):
-            omega[k, m] = w[m]
-        for m in range(6):
-            inv_inertia[k, m] = W[m]
+    n = quat.shape[0]
+    q = quat.reshape(-1)
+    L = angmom.reshape(-1)
+    inert = inertia.reshape(-1)
+    w = omega.reshape(-1)
+    W = inv_inertia.reshape(-1)
+    for c in numba.prange((n + CHUNK - 1) // CHUNK):
+        a = c * CHUNK
+        b = min(n, a + CHUNK)
+        _angular_velocity_range(q[4 * a:4 * b], L[3 * a:3 * b], inert[3 * a:3 * b],
+                                w[3 * a:3 * b], W[6 * a:6 * b])
 
 
 @jit

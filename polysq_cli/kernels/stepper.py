@@ -105,14 +105,17 @@ def _note_walls(k, wall_p, wall_w, overlap, r_eq, kind, stats, fstats):
 
 @jit
 def _plane_geometry(part, shp, pose, planes, pbuf):
-    """Plane contacts of this step into the ``new`` plane buffers; -1 when they do not fit."""
+    """Plane contacts of this step into the ``new`` plane buffers, among the candidate pairs of
+    the neighbour-list build (planes[5], planes[6]); -1 when they do not fit."""
     active = part[12]
     origin, rot = pose
     shape_class, semi_axes, blockiness, r_bound = shp[0], shp[1], shp[2], shp[3]
-    pl_point, pl_normal, pl_active = planes[0], planes[1], planes[2]
+    pl_point, pl_normal, pl_active, cand_p, cand_w = (planes[0], planes[1], planes[2],
+                                                      planes[5], planes[6])
     new_p, new_w, new_ov, new_pt = pbuf[3], pbuf[4], pbuf[5], pbuf[6]
-    return geom_planes(origin, rot, part[11], shape_class, semi_axes, blockiness, r_bound, active,
-                       pl_point, pl_normal, pl_active, new_p, new_w, new_ov, new_pt)
+    return geom_planes(cand_p, cand_w, origin, rot, part[11], shape_class, semi_axes,
+                       blockiness, r_bound, active, pl_point, pl_normal, pl_active, new_p, new_w,
+                       new_ov, new_pt)
 
 
 @jit(refcounted=True)
@@ -184,7 +187,7 @@ def _planes(part, planes, pbuf, counts, k, pair_params, dt, stats, fstats, law_b
     from the previous step's list (both sorted by (particle, plane))."""
     pos, vel, quat, angmom, force_total, torque_total, omega, mass, inertia, r_eq, material_id, \
         shape_id, active, inv_inertia = part
-    pl_point, pl_normal, pl_active, pl_material, pl_velocity = planes
+    pl_point, pl_normal, pl_active, pl_material, pl_velocity = planes[:5]
     old_p, old_w, old_hist, new_p, new_w, new_ov, new_pt, new_hist, new_nrm, plane_total = pbuf
     n_old = counts[0]
     carry_history(old_p[:n_old], old_w[:n_old], old_hist[:n_old], new_p[:k], new_w[:k],

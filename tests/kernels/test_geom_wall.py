@@ -7,7 +7,7 @@ import pytest
 
 from polysq_cli.api import Shape, contact_plane
 from polysq_cli.kernels.constants import SPHERE
-from polysq_cli.kernels.geom_wall import geom_planes
+from polysq_cli.kernels.geom_wall import geom_planes, plane_candidate_lists
 from polysq_cli.kernels.pose import geometric_pose
 from polysq_cli.state.shapes import Shapes
 from tests.kernels.test_shapefn import surface_points
@@ -80,7 +80,9 @@ def test_array_kernel_matches_the_api_and_skips_inactive():
     planes_n = np.array([[0, 0, 1.0], [-1.0, 0, 0]])
     out_p, out_w = np.zeros(2 * n, np.int64), np.zeros(2 * n, np.int64)
     out_ov, out_pt = np.zeros(2 * n), np.zeros((2 * n, 3))
-    args = (origin, rot, sid, table.shape_class, table.semi_axes, table.blockiness,
+    # Every (particle, plane) pair as a candidate: the kernel skips the inactive particle.
+    every = (np.repeat(np.arange(n), 2), np.tile(np.arange(2), n))
+    args = (*every, origin, rot, sid, table.shape_class, table.semi_axes, table.blockiness,
             table.r_bound, active, planes_p, planes_n, np.array([True, True]))
     count = geom_planes(*args, out_p, out_w, out_ov, out_pt)
     assert count > 5
@@ -109,3 +111,51 @@ def test_array_kernel_matches_the_api_and_skips_inactive():
                 assert overlap[k, p] == pytest.approx(c.overlap, rel=1e-12, abs=1e-18)
                 assert np.allclose(point[k, p], c.point, atol=1e-15)
     assert table.shape_class[0] == SPHERE
+
+
+def test_plane_candidates_of_a_build_hold_every_contact_until_a_particle_moves_by_the_pad():
+    """Candidates from the origins of a build with a pad: after every particle moved by less
+    than the pad (a rebuild comes at half the skin; the stepper pads by the skin), the contacts
+    among them are the contacts of every particle with every plane, row for row."""
+    shapes = [Shape.preset("sphere", d_eq=0.004), Shape.preset("cube", d_eq=0.005)]
+    table = Shapes.from_shapes(shapes)
+    n = 400
+    sid = (np.arange(n) % 2).astype(np.int64)
+    build = rng.uniform(-0.01, 0.01, size=(n, 3))
+    planes_p = np.array([[0, 0, -0.01], [0.01, 0, 0], [0, 0.01, 0]], float)
+    planes_n = np.array([[0, 0, 1.0], [-1.0, 0, 0], [0.0, -0.6, 0.8]])
+    plane_on = np.array([True, True, True])
+    active = rng.random(n) < 0.9
+    pad = 0.001
+    cand = plane_candidate_lists(build, sid, table.r_bound, active, planes_p, planes_n,
+                                 plane_on, pad)
+    assert 0 < cand[0].size < 0.6 * n * 3
+    keys = cand[0] * 3 + cand[1]
+    assert np.all(np.diff(keys) > 0) and np.all(active[cand[0]])
+    every = (np.repeat(np.arange(n), 3), np.tile(np.arange(3), n))
+    for trial in range(5):
+        step = rng.normal(size=(n, 3))
+        step *= (pad * rng.uniform(0.0, 0.999, n) / np.linalg.norm(step, axis=1))[:, None]
+        quat = rng.normal(size=(n, 4))
+        quat /= np.linalg.norm(quat, axis=1, keepdims=True)
+        origin, rot = np.zeros((n, 3)), np.zeros((n, 9))
+        geometric_pose(build + step, quat, sid, table.centroid, table.q_principal, origin, rot)
+        # (the pose's origin is the mass centre of these symmetric shapes)
+        outs = []
+        for pairs in (cand, every):
+            out = (np.zeros(3 * n, np.int64), np.zeros(3 * n, np.int64), np.zeros(3 * n),
+                   np.zeros((3 * n, 3)))
+            k = geom_planes(*pairs, origin, rot, sid, table.shape_class, table.semi_axes,
+                            table.blockiness, table.r_bound, active, planes_p, planes_n,
+                            plane_on, *out)
+            outs.append([a[:k] for a in out])
+        assert outs[1][0].size > 20
+        for got, want in zip(*outs):
+            assert np.array_equal(got, want)
+    # A plane switched off after the build has no contacts, though it has candidates.
+    off = np.array([True, False, True])
+    out = (np.zeros(3 * n, np.int64), np.zeros(3 * n, np.int64), np.zeros(3 * n),
+           np.zeros((3 * n, 3)))
+    k = geom_planes(*cand, origin, rot, sid, table.shape_class, table.semi_axes,
+                    table.blockiness, table.r_bound, active, planes_p, planes_n, off, *out)
+    assert k > 0 and not np.any(out[1][:k] == 1)

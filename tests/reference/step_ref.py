@@ -17,7 +17,7 @@ from polysq_cli.engine.forces import certificate_paths
 from polysq_cli.kernels.broadphase import build_pairs, needs_rebuild
 from polysq_cli.kernels.constants import N_HIST, ST_CONVERGED, ST_SEPARATED
 from polysq_cli.kernels.geom_mesh import mesh_contacts
-from polysq_cli.kernels.geom_wall import geom_planes
+from polysq_cli.kernels.geom_wall import geom_planes, plane_candidate_lists
 from polysq_cli.kernels.history import carry_history
 from polysq_cli.kernels.integrate import (angular_velocity, integrate_first_half,
                                           integrate_second_half)
@@ -129,7 +129,9 @@ def _planes(scene, active, stats):
     ww = np.zeros(cap, np.int64)
     ov = np.zeros(cap)
     pts = np.zeros((cap, 3))
-    k = geom_planes(scene.origin, scene.rot, p.shape_id, sh.shape_class, sh.semi_axes,
+    cand = plane_candidate_lists(scene.origin, p.shape_id, sh.r_bound, active, pl.point,
+                                 pl.normal, pl.active, 0.0)
+    k = geom_planes(*cand, scene.origin, scene.rot, p.shape_id, sh.shape_class, sh.semi_axes,
                     sh.blockiness, sh.r_bound, active, pl.point, pl.normal, pl.active, wp, ww, ov,
                     pts)
     wp, ww, ov, pts = wp[:k], ww[:k], ov[:k], pts[:k]
