@@ -108,7 +108,7 @@ def _pair_law(reps, part, shp, pose, pairs, pscr, params, dt):
     for _ in range(reps):
         pair_rows(fused, pairs[5], pairs[0], pairs[1], pose[0], shape_id, shp[1], touch, overlap,
                   normal, point, iters, pos, vel, omega, mass, part[13], r_eq, material_id,
-                  params, pairs[2], dt, ft, tt, sf, st, ps, lb)
+                  params, pairs[9][0], pairs[2], dt, ft, tt, sf, st, ps, lb)
 
 
 @numba.njit

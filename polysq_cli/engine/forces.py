@@ -243,7 +243,11 @@ class _Run:
                                          pl.normal, pl.active, s.skin)
         self.planes = self.planes[:5] + cand
         rows, start, law_rows = _class_rows(s, self.active, self.all_active)
-        self.pairs = (c.pair_i, c.pair_j, c.hist, rows, start, law_rows) + certificate_paths(s)
+        # The material every particle has, or -1 (kernels.pair_rows).
+        mat = s.particles.material_id
+        common = int(mat[0]) if n and np.all(mat == mat[0]) else -1
+        self.pairs = (c.pair_i, c.pair_j, c.hist, rows, start, law_rows) + \
+            certificate_paths(s) + (np.array([common], np.int64),)
         self.pscr = (_work(s, "touch", (m,), np.bool_), _work(s, "overlap", (m,)),
                      _work(s, "normal", (m, 3)), _work(s, "point", (m, 3)),
                      _work(s, "status", (m,), np.int64), _work(s, "iters", (m,), np.int64),

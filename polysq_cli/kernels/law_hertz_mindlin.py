@@ -337,8 +337,10 @@ def hertz_mindlin_block(blk, cnt, dt):
 
 @jit(inline="always")
 def _block_slot(blk, t, k, delta, nx, ny, nz, vx, vy, vz, m_eff, m_damp, r_eff, params, px, py,
-                pz, hist):
-    """Slot t of a block: contact row k's law inputs (``params`` as ``_params`` returns them)."""
+                pz, hist, with_params=True):
+    """Slot t of a block: contact row k's law inputs (``params`` as ``_params`` returns them;
+    not stored without ``with_params``, where ``block_fill_params`` wrote them for every
+    slot)."""
     e_star, mu_s, mu_r, c_n, c_t, nu, tension, cmass, roll = params
     # A view from slot t, so that every store has a constant offset: blk[c * LAW_BLOCK + t]
     # with a t that LLVM cannot prove non-negative (a caller's running count) paid numba's
@@ -357,51 +359,71 @@ def _block_slot(blk, t, k, delta, nx, ny, nz, vx, vy, vz, m_eff, m_damp, r_eff, 
     slot[B_M_EFF * LAW_BLOCK] = m_eff
     slot[B_M_DAMP * LAW_BLOCK] = m_damp
     slot[B_R_EFF * LAW_BLOCK] = r_eff
-    slot[B_E_STAR * LAW_BLOCK] = e_star
-    slot[B_MU_S * LAW_BLOCK] = mu_s
-    slot[B_C_N * LAW_BLOCK] = c_n
-    slot[B_C_T * LAW_BLOCK] = c_t
-    slot[B_NU * LAW_BLOCK] = nu
-    slot[B_TENSION * LAW_BLOCK] = 1.0 if tension else 0.0
     slot[B_ROW * LAW_BLOCK] = k
     slot[B_PX * LAW_BLOCK] = px
     slot[(B_PX + 1) * LAW_BLOCK] = py
     slot[(B_PX + 2) * LAW_BLOCK] = pz
-    slot[B_MU_R * LAW_BLOCK] = mu_r
-    slot[B_ROLL_SPRING * LAW_BLOCK] = 1.0 if roll else 0.0
+    if with_params:
+        slot[B_E_STAR * LAW_BLOCK] = e_star
+        slot[B_MU_S * LAW_BLOCK] = mu_s
+        slot[B_C_N * LAW_BLOCK] = c_n
+        slot[B_C_T * LAW_BLOCK] = c_t
+        slot[B_NU * LAW_BLOCK] = nu
+        slot[B_TENSION * LAW_BLOCK] = 1.0 if tension else 0.0
+        slot[B_MU_R * LAW_BLOCK] = mu_r
+        slot[B_ROLL_SPRING * LAW_BLOCK] = 1.0 if roll else 0.0
+
+
+@jit
+def block_fill_params(blk, params):
+    """The parameter columns of every slot of a block set to ``params`` (``_params``), for
+    blocks whose rows all share one material pair: their gathers then skip those stores and
+    the parameters' loads (``_block_slot`` without ``with_params``). Nothing else writes
+    these columns, so once per block buffer suffices."""
+    e_star, mu_s, mu_r, c_n, c_t, nu, tension, cmass, roll = params
+    for t in range(LAW_BLOCK):
+        blk[B_E_STAR * LAW_BLOCK + t] = e_star
+        blk[B_MU_S * LAW_BLOCK + t] = mu_s
+        blk[B_C_N * LAW_BLOCK + t] = c_n
+        blk[B_C_T * LAW_BLOCK + t] = c_t
+        blk[B_NU * LAW_BLOCK + t] = nu
+        blk[B_TENSION * LAW_BLOCK + t] = 1.0 if tension else 0.0
+        blk[B_MU_R * LAW_BLOCK + t] = mu_r
+        blk[B_ROLL_SPRING * LAW_BLOCK + t] = 1.0 if roll else 0.0
 
 
 @jit(inline="always")
 def block_gather(blk, t, k, i, j, delta, nx, ny, nz, px, py, pz, pos, vel, omega, mass,
-                 inv_inertia, r_eq, material_id, pair_params, hist):
+                 inv_inertia, r_eq, params, with_params, hist):
     """Slot t of a block: the inputs of touching particle-particle row k (overlap delta > 0,
     normal n from i to j, contact point p), as ``law_hertz_mindlin`` takes them; the
     contact-point mass from the world inverse inertia tensors (``integrate.angular_velocity``),
-    where the reference law rotates into the principal frames."""
+    where the reference law rotates into the principal frames. ``params``: the pair's
+    (``_params``), stored if ``with_params`` (``_block_slot``)."""
     vix, viy, viz = _point_velocity(vel, omega, pos, i, px, py, pz)
     vjx, vjy, vjz = _point_velocity(vel, omega, pos, j, px, py, pz)
     ri = r_eq[i]
     rj = r_eq[j]
     mi = mass[i]
     mj = mass[j]
-    params = _params(pair_params, material_id[i], material_id[j])
     m_red = mi * mj / (mi + mj)
     m_damp = m_red
     if params[7]:  # P_CONTACT_MASS
         m_damp = 1.0 / (_world_point_mass(pos, inv_inertia, mass, i, px, py, pz, nx, ny, nz)
                         + _world_point_mass(pos, inv_inertia, mass, j, px, py, pz, nx, ny, nz))
     _block_slot(blk, t, k, delta, nx, ny, nz, vjx - vix, vjy - viy, vjz - viz, m_red, m_damp,
-                ri * rj / (ri + rj), params, px, py, pz, hist)
+                ri * rj / (ri + rj), params, px, py, pz, hist, with_params)
 
 
 @jit(inline="always")
 def block_gather_sphere(blk, t, k, i, j, delta, nx, ny, nz, li, lj, vel, omega, mass, r_eq,
-                        material_id, pair_params, hist):
+                        params, with_params, hist):
     """``block_gather`` for a pair of spheres, whose contact point lies on the centre line at
     li from i's centre and lj from j's (origin = mass centre): the relative velocity there is
     v_j - v_i - (li omega_i + lj omega_j) x n, and the contact point's effective mass along n is
     m* (r x n = 0), so ``P_CONTACT_MASS`` changes nothing. The slot keeps li and lj where
-    ``block_gather`` keeps the point (``B_LEVER_I``, ``B_LEVER_J``) for ``block_result_sphere``."""
+    ``block_gather`` keeps the point (``B_LEVER_I``, ``B_LEVER_J``) for ``block_result_sphere``.
+    ``params``: the pair's (``_params``), stored if ``with_params`` (``_block_slot``)."""
     ax = li * omega[i, 0] + lj * omega[j, 0]
     ay = li * omega[i, 1] + lj * omega[j, 1]
     az = li * omega[i, 2] + lj * omega[j, 2]
@@ -413,8 +435,7 @@ def block_gather_sphere(blk, t, k, i, j, delta, nx, ny, nz, li, lj, vel, omega, 
     m_red = mi * mj / (mi + mj)
     _block_slot(blk, t, k, delta, nx, ny, nz, vel[j, 0] - vel[i, 0] - cx,
                 vel[j, 1] - vel[i, 1] - cy, vel[j, 2] - vel[i, 2] - cz, m_red, m_red,
-                ri * rj / (ri + rj), _params(pair_params, material_id[i], material_id[j]), li,
-                lj, 0.0, hist)
+                ri * rj / (ri + rj), params, li, lj, 0.0, hist, with_params)
 
 
 @jit(inline="always")

@@ -20,6 +20,11 @@ contact point, no mass-centre offset, no contact-point mass). Per row it writes 
 (nothing after the pass reads a sphere row's overlap, status or iterations, and the pass counts
 its contacts itself); it leaves the normal, point, overlap, status and iters arrays as they were.
 
+Where every particle has one material (``common``, from ``engine.forces``), every row has the
+same law parameters: the block's parameter columns are written once per call
+(``block_fill_params``) and no row loads its materials or parameters or stores them (the
+sphere bed 1.08 x faster).
+
 Springs (H_SHEAR_*, H_ROLL_*) are cleared on rows that do not touch, as ``law_hertz_mindlin``
 clears them; H_WARM is the geometry's (the fused pass keeps it 0, as ``geom_sphere_sphere``
 does). The fused pass reads touch first: a row that did not touch at its last evaluation has
@@ -38,7 +43,8 @@ import numba
 import numpy as np
 
 from polysq_cli.kernels._jit import jit
-from polysq_cli.kernels.law_hertz_mindlin import (LAW_BLOCK, block_gather, block_gather_sphere,
+from polysq_cli.kernels.law_hertz_mindlin import (LAW_BLOCK, _params, block_fill_params,
+                                                  block_gather, block_gather_sphere,
                                                   block_gather_wall, block_result,
                                                   block_result_sphere, block_result_wall,
                                                   clear_springs, hertz_mindlin_block)
@@ -123,15 +129,21 @@ def _note_half(part_stats, q, contacts, n_iter, sliding, best, worst):
 
 @jit
 def _sphere_half(a, b, rows, pair_i, pair_j, origin, shape_id, semi_axes, touch, vel, omega,
-                 mass, r_eq, material_id, pair_params, hist, dt, force_total, torque_total, blk,
-                 part_stats, q):
+                 mass, r_eq, material_id, pair_params, common, hist, dt, force_total,
+                 torque_total, blk, part_stats, q):
     """rows[a:b] of sphere pairs, geometry included, in order into force_total /
-    torque_total; its counters into part_stats[q]."""
+    torque_total; its counters into part_stats[q]. ``common``: the material of every particle,
+    or -1: with one, the block's parameter columns are written once (``block_fill_params``)
+    and no row loads its materials or parameters."""
     contacts = 0
     sliding = 0
     best = -1.0
     worst = -1
     cnt = 0
+    uniform = common >= 0
+    shared = _params(pair_params, max(common, 0), max(common, 0))
+    if uniform:
+        block_fill_params(blk, shared)
     for m in range(a, b):
         # Unsigned indices: numba tests a signed one for a negative (wrapped) index at every
         # access; these are never negative (kernels._jit).
@@ -162,8 +174,9 @@ def _sphere_half(a, b, rows, pair_i, pair_j, origin, shape_id, semi_axes, touch,
         inv = 1.0 / d
         # The point where |X - O_i| / r_i = |X - O_j| / r_j, on the centre line.
         li = d * (ri / reach)
+        params = shared if uniform else _params(pair_params, material_id[i], material_id[j])
         block_gather_sphere(blk, cnt, k, i, j, delta, dx * inv, dy * inv, dz * inv, li, d - li,
-                            vel, omega, mass, r_eq, material_id, pair_params, hist)
+                            vel, omega, mass, r_eq, params, not uniform, hist)
         cnt += 1
         if cnt == LAW_BLOCK:
             sliding += _flush_spheres(blk, cnt, pair_i, pair_j, omega, r_eq, hist, dt,
@@ -177,16 +190,20 @@ def _sphere_half(a, b, rows, pair_i, pair_j, origin, shape_id, semi_axes, touch,
 
 @jit
 def _general_half(a, b, rows, pair_i, pair_j, touch, overlap, normal, point, iters, pos, vel,
-                  omega, mass, inv_inertia, r_eq, material_id, pair_params, hist, dt,
+                  omega, mass, inv_inertia, r_eq, material_id, pair_params, common, hist, dt,
                   force_total, torque_total, blk, part_stats, q):
     """rows[a:b] after their geometry, in order into force_total / torque_total; its
-    counters into part_stats[q]."""
+    counters into part_stats[q] (``common`` as in ``_sphere_half``)."""
     contacts = 0
     n_iter = 0
     sliding = 0
     best = -1.0
     worst = -1
     cnt = 0
+    uniform = common >= 0
+    shared = _params(pair_params, max(common, 0), max(common, 0))
+    if uniform:
+        block_fill_params(blk, shared)
     for m in range(a, b):
         k = np.uint64(rows[m])
         n_iter += iters[k]
@@ -201,9 +218,10 @@ def _general_half(a, b, rows, pair_i, pair_j, touch, overlap, normal, point, ite
         if not delta > 0.0:
             clear_springs(k, hist)
             continue
+        params = shared if uniform else _params(pair_params, material_id[i], material_id[j])
         block_gather(blk, cnt, k, i, j, delta, normal[k, 0], normal[k, 1], normal[k, 2],
                      point[k, 0], point[k, 1], point[k, 2], pos, vel, omega, mass,
-                     inv_inertia, r_eq, material_id, pair_params, hist)
+                     inv_inertia, r_eq, params, not uniform, hist)
         cnt += 1
         if cnt == LAW_BLOCK:
             sliding += _flush(blk, cnt, pair_i, pair_j, pos, omega, r_eq, hist, dt,
@@ -218,23 +236,23 @@ def _general_half(a, b, rows, pair_i, pair_j, touch, overlap, normal, point, ite
 @jit
 def _half(a, b, fused, rows, pair_i, pair_j, origin, shape_id, semi_axes, touch, overlap,
           normal, point, iters, pos, vel, omega, mass, inv_inertia, r_eq, material_id,
-          pair_params, hist, dt, force_total, torque_total, blk, part_stats, q):
+          pair_params, common, hist, dt, force_total, torque_total, blk, part_stats, q):
     """rows[a:b] into force_total / torque_total, by the sphere pass or the general one."""
     if fused:
         _sphere_half(a, b, rows, pair_i, pair_j, origin, shape_id, semi_axes, touch, vel, omega,
-                     mass, r_eq, material_id, pair_params, hist, dt, force_total, torque_total,
-                     blk, part_stats, q)
+                     mass, r_eq, material_id, pair_params, common, hist, dt, force_total,
+                     torque_total, blk, part_stats, q)
     else:
         _general_half(a, b, rows, pair_i, pair_j, touch, overlap, normal, point, iters, pos,
-                      vel, omega, mass, inv_inertia, r_eq, material_id, pair_params, hist, dt,
-                      force_total, torque_total, blk, part_stats, q)
+                      vel, omega, mass, inv_inertia, r_eq, material_id, pair_params, common,
+                      hist, dt, force_total, torque_total, blk, part_stats, q)
 
 
 @jit(parallel=True)
 def pair_rows(fused, rows, pair_i, pair_j, origin, shape_id, semi_axes, touch, overlap, normal,
               point, iters, pos, vel, omega, mass, inv_inertia, r_eq, material_id,
-              pair_params, hist, dt, force_total, torque_total, spare_force, spare_torque,
-              part_stats, law_block):
+              pair_params, common, hist, dt, force_total, torque_total, spare_force,
+              spare_torque, part_stats, law_block):
     """Law and sums of every row of ``rows`` (module docstring).
 
     Parameters
@@ -246,7 +264,8 @@ def pair_rows(fused, rows, pair_i, pair_j, origin, shape_id, semi_axes, touch, o
     touch, overlap, normal, point, iters : the geometry of each row (geom_pairs): read, or,
     fused, touch read and written (module docstring) and the others left alone.
     pos, vel, omega, mass, r_eq, material_id, pair_params, hist, dt : as in
-    ``law_hertz_mindlin``; inv_inertia : (N, 6) world inverse inertia tensors
+    ``law_hertz_mindlin``; common : int, the material id of every particle, or -1 (then the
+    rows' own; ``_sphere_half``); inv_inertia : (N, 6) world inverse inertia tensors
     (``integrate.angular_velocity``).
     force_total, torque_total : (N, 3), accumulated into (not cleared).
     spare_force, spare_torque : (>= N, 3) scratch. part_stats : (2, N_PART_STATS) scratch.
@@ -263,14 +282,14 @@ def pair_rows(fused, rows, pair_i, pair_j, origin, shape_id, semi_axes, touch, o
         if q == 0:
             _half(0, split, fused, rows, pair_i, pair_j, origin, shape_id, semi_axes, touch,
                   overlap, normal, point, iters, pos, vel, omega, mass, inv_inertia,
-                  r_eq, material_id, pair_params, hist, dt, force_total, torque_total,
+                  r_eq, material_id, pair_params, common, hist, dt, force_total, torque_total,
                   law_block[0], part_stats, 0)
         else:
             spare_force[:n, :] = 0.0
             spare_torque[:n, :] = 0.0
             _half(split, rows.shape[0], fused, rows, pair_i, pair_j, origin, shape_id, semi_axes,
                   touch, overlap, normal, point, iters, pos, vel, omega, mass, inv_inertia,
-                  r_eq, material_id, pair_params, hist, dt, spare_force, spare_torque,
+                  r_eq, material_id, pair_params, common, hist, dt, spare_force, spare_torque,
                   law_block[1], part_stats, 1)
     for p in numba.prange(n):
         for d in range(3):

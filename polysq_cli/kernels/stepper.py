@@ -145,7 +145,8 @@ def _pairs(part, shp, pose, pairs, pscr, pair_params, tol, max_iter, dt, stats, 
         shape_id, active, inv_inertia = part
     origin, rot = pose
     semi_axes, blockiness, r_bound = shp[1], shp[2], shp[3]
-    pair_i, pair_j, hist, class_rows, class_start, law_rows, path, path_origin, path_rot = pairs
+    pair_i, pair_j, hist, class_rows, class_start, law_rows, path, path_origin, path_rot, \
+        common = pairs
     touch, overlap, normal, point, status, iters, spare_force, spare_torque, part_stats, \
         law_block = pscr
     # Sphere rows only: their geometry is done by pair_rows in the same pass.
@@ -172,8 +173,9 @@ def _pairs(part, shp, pose, pairs, pscr, pair_params, tol, max_iter, dt, stats, 
     stats[S_FAILURES] += failures
     c, n_iter, sliding, best, worst = pair_rows(
         fused, law_rows, pair_i, pair_j, origin, shape_id, semi_axes, touch, overlap, normal,
-        point, iters, pos, vel, omega, mass, inv_inertia, r_eq, material_id, pair_params, hist,
-        dt, force_total, torque_total, spare_force, spare_torque, part_stats, law_block)
+        point, iters, pos, vel, omega, mass, inv_inertia, r_eq, material_id, pair_params,
+        common[0], hist, dt, force_total, torque_total, spare_force, spare_torque, part_stats,
+        law_block)
     if worst >= 0:
         _note(stats, fstats, best, pair_i[worst], pair_j[worst], WORST_PAIR, -1)
     stats[S_ITERATIONS] += n_iter

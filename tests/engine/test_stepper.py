@@ -154,6 +154,29 @@ def test_spheres_only_take_the_fused_pass_and_match_the_python_step():
     assert not fused.scratch["normal"].any()
 
 
+def test_fused_spheres_of_two_materials_match_the_python_step():
+    """Particles of two materials: the fused pass takes each row's own parameters (with one
+    material it writes the block's parameter columns once, kernels.pair_rows); the contacts
+    of unlike spheres differ from those of like ones, so a wrong row of the table shows."""
+    soft = MaterialSpec(1200.0, 5e7, 0.35, 0.2, 0.0, 0.1, restitution=0.8)
+    half = 0.008
+    planes = Planes.of([(0, 0, 0), (-half, 0, 0), (half, 0, 0), (0, -half, 0), (0, half, 0)],
+                       [(0, 0, 1), (1, 0, 0), (-1, 0, 0), (0, 1, 0), (0, -1, 0)])
+    rng = np.random.default_rng(5)
+    n = 60
+    scene = Scene.build([Shape.preset("sphere", d_eq=D)], [MAT, soft], n, dt=DT,
+                        gravity=(0, 0, -98.1), planes=planes, material_of=rng.integers(0, 2, n))
+    lattice(scene, n, (-half, -half, 0.0), (half, half, 0.05), rng)
+    fused, seen = run_both(scene, [1, 300, 500])
+    assert seen > 0
+    one = copy.deepcopy(scene)
+    one.particles.material_id[:] = 0
+    one.particles.mass[:] = scene.particles.mass[scene.particles.material_id == 0][0]
+    one.particles.inertia[:] = scene.particles.inertia[scene.particles.material_id == 0][0]
+    other, _ = run_both(one, [1, 300, 500])
+    assert not np.allclose(other.particles.pos, fused.particles.pos, rtol=0.0, atol=1e-6)
+
+
 @pytest.mark.parametrize("roll_spring", [False, True])
 def test_fused_spheres_with_rolling_friction_match_the_python_step(roll_spring):
     """Rolling friction on the fused pass: Table 1's constant torque and the rolling spring,
