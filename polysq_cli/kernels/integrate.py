@@ -88,6 +88,28 @@ def free_rotation(axis, rate, qw, qx, qy, qz, lx, ly, lz):
     else:
         theta = lz * rate
     ch, sh = cos_sin(0.5 * theta)
+    return _turn(axis, ch, sh, qw, qx, qy, qz, lx, ly, lz)
+
+
+@jit(inline="always")
+def _free_rotation_series(axis, rate, qw, qx, qy, qz, lx, ly, lz):
+    """``free_rotation`` with ``cos_sin``'s series whatever the angle (no branch), and
+    x2 = (theta / 2)^2 first: (x2, q, L_b), ``free_rotation``'s where x2 < 0.01."""
+    if axis == 0:
+        theta = lx * rate
+    elif axis == 1:
+        theta = ly * rate
+    else:
+        theta = lz * rate
+    x = 0.5 * theta
+    x2 = x * x
+    ch, sinc = cos_sinc_series(x2)
+    return (x2,) + _turn(axis, ch, x * sinc, qw, qx, qy, qz, lx, ly, lz)
+
+
+@jit(inline="always")
+def _turn(axis, ch, sh, qw, qx, qy, qz, lx, ly, lz):
+    """``free_rotation``'s turn by theta about e_k from (cos theta/2, sin theta/2)."""
     c = 1.0 - 2.0 * sh * sh
     s = 2.0 * sh * ch
     # Hamilton product q * (ch, sh e_k) written out for each axis.
@@ -135,6 +157,23 @@ def no_squish_rotate(dt, qw, qx, qy, qz, lx, ly, lz, i1, i2, i3):
     qw, qx, qy, qz, lx, ly, lz = free_rotation(2, r3, qw, qx, qy, qz, lx, ly, lz)
     qw, qx, qy, qz = quat_normalize(qw, qx, qy, qz)
     return qw, qx, qy, qz, lx, ly, lz
+
+
+@jit(inline="always")
+def _no_squish_series(dt, qw, qx, qy, qz, lx, ly, lz, i1, i2, i3):
+    """``no_squish_rotate`` by ``_free_rotation_series`` (no branch): (x2, q, L_b) with x2
+    the largest of the five sub-rotations', ``no_squish_rotate``'s result where x2 < 0.01."""
+    h = 0.5 * dt
+    r1 = dt / i1
+    r2 = h / i2
+    r3 = h / i3
+    a, qw, qx, qy, qz, lx, ly, lz = _free_rotation_series(2, r3, qw, qx, qy, qz, lx, ly, lz)
+    b, qw, qx, qy, qz, lx, ly, lz = _free_rotation_series(1, r2, qw, qx, qy, qz, lx, ly, lz)
+    c, qw, qx, qy, qz, lx, ly, lz = _free_rotation_series(0, r1, qw, qx, qy, qz, lx, ly, lz)
+    d, qw, qx, qy, qz, lx, ly, lz = _free_rotation_series(1, r2, qw, qx, qy, qz, lx, ly, lz)
+    e, qw, qx, qy, qz, lx, ly, lz = _free_rotation_series(2, r3, qw, qx, qy, qz, lx, ly, lz)
+    qw, qx, qy, qz = quat_normalize(qw, qx, qy, qz)
+    return max(max(max(a, b), max(c, d)), e), qw, qx, qy, qz, lx, ly, lz
 
 
 @jit(inline="always")
@@ -221,12 +260,14 @@ def _first_half_range(dt, pos, vel, quat, angmom, force, torque, mass, inertia, 
     the 2-d arrays, whose row stride is a run-time value, kept it scalar: the sphere bed's first
     half ran 2.5 x slower.
 
-    The first loop has no branch: it kicks and drifts every particle, and turns the isotropic
+    The first loops have no branch: they kick and drift every particle, and turn the isotropic
     ones whose rotation is in ``isotropic_rotate``'s series range (every sphere of a stable
     step), with each store selected (an inactive particle's values are stored back unchanged).
-    The others (NO_SQUISH, or an isotropic body turning by more than 0.2 rad) are marked by
-    doubling their quaternion, which is exact, and the second loop, run only where some are
-    marked, halves it again and turns them as the scalar functions do."""
+    The others are marked by doubling their quaternion, which is exact. Where some are, a
+    third branch-free loop turns those without equal moments whose NO_SQUISH sub-rotations are
+    all in the series range (every one of a stable step), and a last one, run only where some
+    are still marked (a sub-rotation or an isotropic turn beyond 0.2 rad), halves their
+    quaternion again and turns them as the scalar functions do."""
     h = 0.5 * dt
     marked = 0
     n = mass.shape[0]
@@ -277,6 +318,33 @@ def _first_half_range(dt, pos, vel, quat, angmom, force, torque, mass, inertia, 
         quat[4 * k + 1] = qx if turn else mx
         quat[4 * k + 2] = qy if turn else my
         quat[4 * k + 3] = qz if turn else mz
+    if marked == 0:
+        return
+    # The marked bodies without equal moments whose five sub-rotations are all in the
+    # series range (every one of a stable step), vectorised as the first loops: NO_SQUISH by
+    # the series of each sub-rotation, what ``no_squish_rotate`` gives them.
+    marked = 0
+    for k in range(n):
+        act = active[k]
+        qw0, qx0, qy0, qz0 = quat[4 * k], quat[4 * k + 1], quat[4 * k + 2], quat[4 * k + 3]
+        i1 = inertia[3 * k]
+        i2 = inertia[3 * k + 1]
+        i3 = inertia[3 * k + 2]
+        left = act & (qw0 * qw0 + qx0 * qx0 + qy0 * qy0 + qz0 * qz0 > 2.0)
+        qw = 0.5 * qw0
+        qx = 0.5 * qx0
+        qy = 0.5 * qy0
+        qz = 0.5 * qz0
+        A = quat_to_rot(qw, qx, qy, qz)
+        bx, by, bz = rot_apply_t(A, angmom[3 * k], angmom[3 * k + 1], angmom[3 * k + 2])
+        x2, qw, qx, qy, qz, bx, by, bz = _no_squish_series(dt, qw, qx, qy, qz, bx, by, bz, i1,
+                                                            i2, i3)
+        turn = left & (not equal_moments(i1, i2, i3)) & (x2 < 0.01)
+        marked += np.int64(left & (not turn))
+        quat[4 * k] = qw if turn else qw0
+        quat[4 * k + 1] = qx if turn else qx0
+        quat[4 * k + 2] = qy if turn else qy0
+        quat[4 * k + 3] = qz if turn else qz0
     if marked == 0:
         return
     for k in range(n):

@@ -5,6 +5,7 @@ integrated here with a small-step RK4 in plain Python, closed-form motion under 
 constant torque and for the symmetric top.
 """
 
+import copy
 import math
 
 import numba
@@ -12,8 +13,9 @@ import numpy as np
 import pytest
 
 from polysq_cli.kernels.integrate import (angular_velocity, cos_sin, integrate_first_half,
-                                          integrate_second_half, kinetic_energy)
-from polysq_cli.kernels.quat import quat_mul, quat_to_rot
+                                          integrate_second_half, isotropic_rotate,
+                                          kinetic_energy, no_squish_rotate)
+from polysq_cli.kernels.quat import equal_moments, quat_mul, quat_to_rot, rot_apply_t
 
 ZERO_G = (0.0, 0.0, 0.0)
 
@@ -376,3 +378,58 @@ def test_cos_sin_matches_libm_on_both_sides_of_its_series_range():
         c, s = cos_sin(x)
         assert abs(c - math.cos(x)) <= 2.3e-16
         assert abs(s - math.sin(x)) <= 2.3e-16 * max(abs(math.sin(x)), 1e-300)
+
+
+@numba.njit
+def _first_half_per_particle(dt, pos, vel, quat, angmom, force, torque, mass, inertia, active,
+                             g):
+    """The first half written per particle with the scalar functions (the old kernel's body):
+    the reference of the vectorised one."""
+    h = 0.5 * dt
+    for k in range(pos.shape[0]):
+        if not active[k]:
+            continue
+        for d in range(3):
+            vel[k, d] += h * (force[k, d] / mass[k] + g[d])
+            pos[k, d] += dt * vel[k, d]
+            angmom[k, d] += h * torque[k, d]
+        q = (quat[k, 0], quat[k, 1], quat[k, 2], quat[k, 3])
+        lx, ly, lz = angmom[k, 0], angmom[k, 1], angmom[k, 2]
+        if equal_moments(inertia[k, 0], inertia[k, 1], inertia[k, 2]):
+            q = isotropic_rotate(dt, q[0], q[1], q[2], q[3], lx, ly, lz, inertia[k, 0])
+        else:
+            bx, by, bz = rot_apply_t(quat_to_rot(q[0], q[1], q[2], q[3]), lx, ly, lz)
+            r = no_squish_rotate(dt, q[0], q[1], q[2], q[3], bx, by, bz, inertia[k, 0],
+                                 inertia[k, 1], inertia[k, 2])
+            q = (r[0], r[1], r[2], r[3])
+        for d in range(4):
+            quat[k, d] = q[d]
+
+
+@pytest.mark.parametrize("turn", [1e-3, 0.5])
+def test_vectorised_first_half_matches_the_scalar_functions(turn):
+    """Every path of the chunked, vectorised first half (kernels.integrate._first_half_range):
+    isotropic and not, sub-rotations inside the series range and beyond it (turn: about the
+    angle per step, rad), inactive particles, over several chunks and a partial last one."""
+    rng = np.random.default_rng(9)
+    n = 1300
+    b = random_bodies(rng, n, rng.random(n) < 0.85)
+    iso = rng.random(n) < 0.5
+    b.inertia[iso] = b.inertia[iso, :1]
+    # About `turn` rad per step: dt |L| / I.
+    b.angmom *= (turn / 0.01 * b.inertia.min(axis=1) / np.linalg.norm(b.angmom, axis=1))[:, None]
+    if turn > 0.1:
+        b.angmom[::7] *= 1e-3  # some still inside the series range
+    ref = copy.deepcopy(b)
+    for _ in range(3):
+        b.step(0.01)
+        _first_half_per_particle(0.01, ref.pos, ref.vel, ref.quat, ref.angmom, ref.force,
+                                 ref.torque, ref.mass, ref.inertia, ref.active,
+                                 np.array(ref.gravity))
+        integrate_second_half(0.01, ref.vel, ref.angmom, ref.force, ref.torque, ref.mass,
+                              ref.active, ref.gravity)
+    for name in ("pos", "vel", "angmom", "quat"):
+        x, y = getattr(b, name), getattr(ref, name)
+        assert np.allclose(x, y, rtol=0.0, atol=1e-14 * np.abs(y).max()), name
+        assert np.array_equal(x[~b.active], y[~b.active])
+    assert np.abs(np.linalg.norm(b.quat, axis=1) - 1.0).max() < 1e-15 * 4
