@@ -21,6 +21,13 @@ The scheme is symplectic and time-reversible: energy errors are O(dt^2) and boun
 particle math is in scalar functions (``free_rotation``, ``no_squish_rotate``) so that a GPU path
 only rewrites the outer loops (DESIGN.md §8). Particles are independent, so the ``prange`` loops
 give the same bits on any number of threads. Inactive particles are not touched at all.
+
+The CPU loops run over fixed chunks of ``CHUNK`` particles on flat views of the (N, k) arrays,
+written so that LLVM vectorises them (``_first_half_range``): constant strides, indices it can
+see are not negative, stores that select between values computed before, at most a few arrays
+per loop, and the rotations by their series without a branch, the few bodies outside the
+series range (or an inactive one) marked and done by the scalar functions afterwards. The
+sphere bed's first half went 26 -> 8 us, the ellipsoid bed's 80 -> 20 us.
 """
 
 import math
@@ -36,6 +43,19 @@ from polysq_cli.kernels.quat import (equal_moments, quat_mul, quat_normalize, qu
 # takes in its vector body and which in its scalar remainder (LLVM may contract their products
 # differently) does not depend on the thread count.
 CHUNK = 512
+
+
+@jit(inline="always")
+def _chunks(n):
+    """Number of chunks of ``CHUNK`` particles in n."""
+    return (n + CHUNK - 1) // CHUNK
+
+
+@jit(inline="always")
+def _bounds(c, n):
+    """First particle and end of chunk c of n."""
+    a = c * CHUNK
+    return a, min(n, a + CHUNK)
 
 
 @jit(inline="always")
@@ -423,9 +443,8 @@ def integrate_first_half(dt, pos, vel, quat, angmom, force, torque, mass, inerti
     f = force.reshape(-1)
     t = torque.reshape(-1)
     inert = inertia.reshape(-1)
-    for c in numba.prange((n + CHUNK - 1) // CHUNK):
-        a = c * CHUNK
-        b = min(n, a + CHUNK)
+    for c in numba.prange(_chunks(n)):
+        a, b = _bounds(c, n)
         _first_half_range(dt, p[3 * a:3 * b], v[3 * a:3 * b], q[4 * a:4 * b], L[3 * a:3 * b],
                           f[3 * a:3 * b], t[3 * a:3 * b], mass[a:b], inert[3 * a:3 * b],
                           active[a:b], gx, gy, gz)
@@ -488,9 +507,8 @@ def integrate_second_half(dt, vel, angmom, force, torque, mass, active, gravity)
     L = angmom.reshape(-1)
     f = force.reshape(-1)
     t = torque.reshape(-1)
-    for c in numba.prange((n + CHUNK - 1) // CHUNK):
-        a = c * CHUNK
-        b = min(n, a + CHUNK)
+    for c in numba.prange(_chunks(n)):
+        a, b = _bounds(c, n)
         _second_half_range(dt, v[3 * a:3 * b], L[3 * a:3 * b], f[3 * a:3 * b], t[3 * a:3 * b],
                            mass[a:b], active[a:b], gx, gy, gz)
 
@@ -536,9 +554,8 @@ def angular_velocity(quat, angmom, inertia, omega, inv_inertia):
     inert = inertia.reshape(-1)
     w = omega.reshape(-1)
     W = inv_inertia.reshape(-1)
-    for c in numba.prange((n + CHUNK - 1) // CHUNK):
-        a = c * CHUNK
-        b = min(n, a + CHUNK)
+    for c in numba.prange(_chunks(n)):
+        a, b = _bounds(c, n)
         _angular_velocity_range(q[4 * a:4 * b], L[3 * a:3 * b], inert[3 * a:3 * b],
                                 w[3 * a:3 * b], W[6 * a:6 * b])
 
