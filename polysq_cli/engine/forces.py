@@ -218,6 +218,10 @@ class _Run:
         self.fstats = np.zeros(N_FSTATS)
         self.plane_cap = 2 * n
         self.mesh_cap = 2 * n + 16
+        # The material every particle has, or -1 (kernels.pair_rows): fixed for the call.
+        mat = p.material_id
+        self.common_material = np.array([int(mat[0]) if n and np.all(mat == mat[0]) else -1],
+                                        np.int64)
         self._load_walls_lists()
         self._pairs_changed()
 
@@ -243,11 +247,8 @@ class _Run:
                                          pl.normal, pl.active, s.skin)
         self.planes = self.planes[:5] + cand
         rows, start, law_rows = _class_rows(s, self.active, self.all_active)
-        # The material every particle has, or -1 (kernels.pair_rows).
-        mat = s.particles.material_id
-        common = int(mat[0]) if n and np.all(mat == mat[0]) else -1
         self.pairs = (c.pair_i, c.pair_j, c.hist, rows, start, law_rows) + \
-            certificate_paths(s) + (np.array([common], np.int64),)
+            certificate_paths(s) + (self.common_material,)
         self.pscr = (_work(s, "touch", (m,), np.bool_), _work(s, "overlap", (m,)),
                      _work(s, "normal", (m, 3)), _work(s, "point", (m, 3)),
                      _work(s, "status", (m,), np.int64), _work(s, "iters", (m,), np.int64),

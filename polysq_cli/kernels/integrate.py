@@ -26,7 +26,7 @@ The CPU loops run over fixed chunks of ``CHUNK`` particles on flat views of the 
 written so that LLVM vectorises them (``_first_half_range``): constant strides, indices it can
 see are not negative, stores that select between values computed before, at most a few arrays
 per loop, and the rotations by their series without a branch, the few bodies outside the
-series range (or an inactive one) marked and done by the scalar functions afterwards. The
+series range marked and done by the scalar functions afterwards. The
 sphere bed's first half went 26 -> 8 us, the ellipsoid bed's 80 -> 20 us.
 """
 
@@ -343,7 +343,7 @@ def _first_half_range(dt, pos, vel, quat, angmom, force, torque, mass, inertia, 
     # The marked bodies without equal moments whose five sub-rotations are all in the
     # series range (every one of a stable step), vectorised as the first loops: NO_SQUISH by
     # the series of each sub-rotation, what ``no_squish_rotate`` gives them.
-    marked = 0
+    still = 0
     for k in range(n):
         act = active[k]
         qw0, qx0, qy0, qz0 = quat[4 * k], quat[4 * k + 1], quat[4 * k + 2], quat[4 * k + 3]
@@ -360,12 +360,12 @@ def _first_half_range(dt, pos, vel, quat, angmom, force, torque, mass, inertia, 
         x2, qw, qx, qy, qz, bx, by, bz = _no_squish_series(dt, qw, qx, qy, qz, bx, by, bz, i1,
                                                             i2, i3)
         turn = left & (not equal_moments(i1, i2, i3)) & (x2 < 0.01)
-        marked += np.int64(left & (not turn))
+        still += np.int64(left & (not turn))
         quat[4 * k] = qw if turn else qw0
         quat[4 * k + 1] = qx if turn else qx0
         quat[4 * k + 2] = qy if turn else qy0
         quat[4 * k + 3] = qz if turn else qz0
-    if marked == 0:
+    if still == 0:
         return
     for k in range(n):
         if not active[k]:
@@ -375,7 +375,7 @@ def _first_half_range(dt, pos, vel, quat, angmom, force, torque, mass, inertia, 
         qy = quat[4 * k + 2]
         qz = quat[4 * k + 3]
         if not qw * qw + qx * qx + qy * qy + qz * qz > 2.0:
-            continue  # turned by the first loop (|q| = 1; a marked one has |q| = 2)
+            continue  # turned by a loop above (|q| = 1; one still marked has |q| = 2)
         qw *= 0.5
         qx *= 0.5
         qy *= 0.5
