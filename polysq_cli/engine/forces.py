@@ -15,6 +15,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 from polysq_cli.engine.cached import CacheLoaded, refresh_kernel_cache
@@ -35,12 +36,15 @@ from polysq_cli.kernels.stepper import (F_MAX_RATIO, N_FSTATS, N_STATS, RUN_DONE
                                         S_WORST_I, S_WORST_J, S_WORST_KIND, S_WORST_WALL,
                                         WORST_MESH, WORST_PLANE)
 from polysq_cli.kernels.stepper import run_steps as _run_steps_kernel
+from polysq_cli.kernels.stepper import run_steps_serial as _run_steps_serial_kernel
 from polysq_cli.state.particles import ACTIVE
 
 # Cached kernels compiled against since-edited callees are dropped before any runs; the step
 # kernel is called only as loaded from numba's cache: the same bits in every process.
 refresh_kernel_cache()
 run_steps = CacheLoaded(_run_steps_kernel)
+# The same kernel without parallel loops, run on one thread (kernels._jit, serial twins).
+run_steps_serial = CacheLoaded(_run_steps_serial_kernel)
 
 
 def _start_threads() -> None:
@@ -354,8 +358,9 @@ class _Run:
         g = (float(s.gravity[0]), float(s.gravity[1]), float(s.gravity[2]))
         done = failures = iterations = 0
         half_done = False
+        kernel = run_steps_serial if numba.get_num_threads() == 1 else run_steps
         while True:
-            code = run_steps(n_steps - done if n_steps else 0, half_done, s.dt, g, stop_ratio,
+            code = kernel(n_steps - done if n_steps else 0, half_done, s.dt, g, stop_ratio,
                              self.part, self.shp, self.pose, self.pairs, self.pscr, self.planes,
                              self.pbuf, self.mesh, self.mbuf, self.counts, self.build, s.skin,
                              s.pair_params, s.newton_tol, s.newton_max_iter, self.stats,

@@ -44,18 +44,32 @@ Python does. LLVM removes the test for a loop counter, but not for an index load
 with ``np.uint64(...)`` of such values (they are never negative): the sphere pair pass of the
 6000-sphere hopper ran 1.2-1.25 x faster so (twelfth session, a scratch copy of the pass). Beware numba's arithmetic:
 uint64 with int64 gives int64 (and a test again), and a variable set to both types in different
-branches is unified, so keep -1 sentinels and such out of the unsigned variables."""
+branches is unified, so keep -1 sentinels and such out of the unsigned variables.
+
+Serial twins. Entering a parallel loop costs about 1 us even on one thread (OpenMP; an empty
+``prange(2)`` kernel called from a jitted loop: 0.9-1.2 us on one thread, 1.3 us on two), and a
+sphere step enters seven. ``serial_twin(kernel)`` is the same kernel compiled without
+``parallel``, every kernel it calls that is parallel, or calls one, replaced by its own twin
+(``prange`` then runs as ``range``): the stepper runs its twin on one thread (``engine.forces``;
+the sphere bed 1.07-1.08 x faster, benchmarks/RESULTS.md, nineteenth session). A twin must give
+the parallel compile's results bit for bit (the thread-count tests compare them), which holds
+where the parallel loop's body calls a serial function or is plain arithmetic on its own rows;
+a kernel whose serial compile was measured to differ keeps its parallel compile in the twins
+(``twin=False``: ``geom_mesh``). A twin is a module attribute named ``<name>_serial``, so numba
+caches it apart and ``engine.cached`` compiles it in a child like any kernel."""
 
 import numba
+from numba.core.dispatcher import Dispatcher
 
 FASTMATH = {"nsz", "arcp", "contract", "afn", "reassoc"}
 
 
-def jit(func=None, *, refcounted=None, **kwargs):
+def jit(func=None, *, refcounted=None, twin=True, **kwargs):
     """``numba.njit`` with the project's options; usable bare (``@jit``) or with overrides.
 
     ``refcounted``: keep numba's reference counting (module docstring); default True for
-    ``parallel=True`` kernels and False for the others.
+    ``parallel=True`` kernels and False for the others. ``twin=False``: a parallel kernel that
+    ``serial_twin`` keeps parallel (module docstring).
     """
     options = {"cache": True, "fastmath": FASTMATH, "nogil": True, "error_model": "numpy"}
     options.update(kwargs)
@@ -64,5 +78,60 @@ def jit(func=None, *, refcounted=None, **kwargs):
     if not refcounted:
         options["_nrt"] = False
     if func is None:
-        return lambda f: numba.njit(**options)(f)
-    return numba.njit(**options)(func)
+        return lambda f: _mark(numba.njit(**options)(f), twin)
+    return _mark(numba.njit(**options)(func), twin)
+
+
+def _mark(kernel, twin):
+    kernel.polysq_twin = twin
+    return kernel
+
+
+def serial_twin(kernel):
+    """The serial twin of ``kernel`` (module docstring); the kernel itself where nothing it
+    calls is parallel."""
+    return _twin(kernel, {})
+
+
+def _global_names(code):
+    names = set(code.co_names)
+    for const in code.co_consts:
+        if isinstance(const, type(code)):
+            names |= _global_names(const)
+    return names
+
+
+def _twin(kernel, memo):
+    if id(kernel) in memo:
+        return memo[id(kernel)]
+    memo[id(kernel)] = kernel  # while its callees are visited (no recursion in kernels)
+    func = kernel.py_func
+    options = dict(kernel.targetoptions)
+    options.pop("nopython", None)  # implied by njit
+    parallel = bool(options.pop("parallel", False))
+    if parallel and not getattr(kernel, "polysq_twin", True):
+        return kernel
+    swap = {}
+    for name in sorted(_global_names(func.__code__)):
+        callee = func.__globals__.get(name)
+        if isinstance(callee, Dispatcher):
+            twin = _twin(callee, memo)
+            if twin is not callee:
+                swap[name] = twin
+    if not (parallel or swap):
+        return kernel
+    module = func.__globals__  # the namespace of the kernel's module
+    name = f"{func.__name__}_serial"
+    twin = module.get(name)
+    if twin is None:
+        env = dict(module)
+        env.update(swap)
+        copy = type(func)(func.__code__, env, name, func.__defaults__, func.__closure__)
+        copy.__qualname__ = name
+        copy.__module__ = func.__module__
+        copy.__doc__ = func.__doc__
+        copy.__kwdefaults__ = func.__kwdefaults__
+        twin = _mark(numba.njit(cache=True, **options)(copy), True)
+        module[name] = twin
+    memo[id(kernel)] = twin
+    return twin

@@ -813,7 +813,8 @@ def _compact(cand_start, cand_tri, triangles, triangle_edges, slot, out_particle
     return n
 
 
-@jit(parallel=True)
+# Its serial compile differs from this one in the last bits (kernels._jit, serial twins).
+@jit(parallel=True, twin=False)
 def geom_mesh(cand_start, cand_tri, origin, rot, shape_id, shape_class, semi_axes, blockiness,
               r_bound, centroid, active, vertices, triangles, normals, tri_active, edges,
               edge_triangles, triangle_edges, edge_convex, vertex_convex, edge_owner,

@@ -10,7 +10,7 @@ import math
 
 import numba
 
-from polysq_cli.kernels._jit import jit
+from polysq_cli.kernels._jit import FASTMATH, jit
 from polysq_cli.kernels.finite import finite
 from polysq_cli.kernels.quat import quat_to_rot, rot_apply, rot_mul_t
 
@@ -62,7 +62,9 @@ def geometric_pose(pos, quat, shape_id, centroid, q_principal, origin, rot):
             rot[k, m] = A[m]
 
 
-@jit(parallel=True)
+# Without reassociation: the serial twin's compile (kernels._jit) then sums in the same order
+# (with it, the twin's certificates differed from this compile's by 7e-18 m).
+@jit(parallel=True, fastmath=FASTMATH - {"reassoc"})
 def pose_path(origin, rot, shape_id, r_bound, path, path_origin, path_rot):
     """Add each particle's pose distance since the last call to its path length, m.
 

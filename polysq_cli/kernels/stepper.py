@@ -8,6 +8,10 @@ step written out in Python would:
     -> plane geometry -> mesh geometry -> pair geometry per class -> pair law and sums
     (kernels.pair_rows) -> plane law and sums -> mesh law and sums -> second half kick.
 
+``run_steps_serial`` is the same kernel without parallel loops (``_jit.serial_twin``), which
+``engine.forces`` runs on one thread: the same results, without the cost of entering a parallel
+loop.
+
 It returns to its caller (``engine.forces``) only when the steps are done or when something
 only the caller can do is needed, always at a point where calling again continues the same
 step bit for bit:
@@ -33,7 +37,7 @@ Statistics of the last step and sums over the call go to ``stats`` (int64, ``S_*
 ``fstats`` (float64, ``F_*``).
 """
 
-from polysq_cli.kernels._jit import jit
+from polysq_cli.kernels._jit import jit, serial_twin
 from polysq_cli.kernels.broadphase import needs_rebuild
 from polysq_cli.kernels.constants import ELLIPSOID, POLYSQ, SPHERE, SQ
 from polysq_cli.kernels.geom_mesh import geom_mesh
@@ -362,3 +366,7 @@ def run_steps(n_steps, half_done, dt, gravity, stop_ratio, part, shp, pose, pair
         if fstats[F_MAX_RATIO] > stop_ratio:
             return RUN_OVERLAP
     return RUN_DONE
+
+
+# run_steps compiled without parallel loops, for one thread (kernels._jit, serial twins).
+run_steps_serial = serial_twin(run_steps)

@@ -260,19 +260,54 @@ def test_steps_one_at_a_time_equal_one_call_and_the_overlap_stop():
 
 
 @pytest.mark.parametrize("threads", [1, 2])
-@pytest.mark.parametrize("kinds", [("sphere", "cube"), ("sphere",)])
+@pytest.mark.parametrize("kinds", [("sphere", "cube"), ("sphere",), ("ellipsoid", "pebble")])
 def test_thread_count_does_not_change_the_result(threads, kinds):
+    """On one thread the stepper's serial twin runs (kernels._jit): the same bits as the
+    parallel compile on any number of threads."""
     import numba
+
+    from polysq_cli.engine import forces
 
     scene = hopper_scene(seed=4, kinds=kinds)
     ref = copy.deepcopy(scene)
-    compute_forces(ref)
-    advance(ref, 400)
     old = numba.get_num_threads()
-    numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))
+    numba.set_num_threads(min(2, numba.config.NUMBA_NUM_THREADS))
     try:
+        compute_forces(ref)
+        advance(ref, 400)
+        numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))
         compute_forces(scene)
         advance(scene, 400)
     finally:
         numba.set_num_threads(old)
     same_state(scene, ref, exact=True)
+    if threads == 1:
+        assert forces.run_steps_serial.dispatcher.overloads
+
+
+def test_the_serial_twin_replaces_every_parallel_kernel_but_geom_mesh():
+    from polysq_cli.kernels import geom_mesh, geom_pairs, integrate, pair_rows, pose, stepper
+
+    twin = stepper.run_steps_serial
+    assert twin is not stepper.run_steps
+    assert twin.py_func.__code__ is stepper.run_steps.py_func.__code__
+    env = twin.py_func.__globals__
+    assert env["integrate_first_half"] is integrate.integrate_first_half_serial
+    assert env["_evaluate"] is stepper._evaluate_serial
+    evaluate = stepper._evaluate_serial.py_func.__globals__
+    assert evaluate["angular_velocity"] is integrate.angular_velocity_serial
+    assert evaluate["geometric_pose"] is pose.geometric_pose_serial
+    assert evaluate["_mesh_geometry"] is stepper._mesh_geometry  # geom_mesh stays parallel
+    pairs = stepper._pairs_serial.py_func.__globals__
+    assert pairs["pair_rows"] is pair_rows.pair_rows_serial
+    assert pairs["geom_sq_sq"] is geom_pairs.geom_sq_sq_serial
+    kernels = [integrate.integrate_first_half_serial, integrate.integrate_second_half_serial,
+               integrate.angular_velocity_serial, pose.geometric_pose_serial,
+               pose.pose_path_serial, pair_rows.pair_rows_serial, pair_rows.wall_rows_serial,
+               geom_pairs.geom_sphere_sphere_serial, geom_pairs._newton_chunks_serial]
+    assert all(not k.targetoptions.get("parallel") for k in kernels)
+    assert geom_mesh.geom_mesh.targetoptions["parallel"]
+    assert not hasattr(geom_mesh, "geom_mesh_serial")
+    # Options other than parallel are the kernel's own.
+    assert (pair_rows.pair_rows_serial.targetoptions["fastmath"]
+            == pair_rows.pair_rows.targetoptions["fastmath"])
