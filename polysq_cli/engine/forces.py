@@ -5,9 +5,10 @@ neighbour list and mesh candidate builds (when the kernel reports that a particl
 half the skin), growing the wall-contact buffers, and turning counters into ``StepStats``. The
 kernel runs the steps between such events (DESIGN.md §3 operation list) and dispatches each pair
 class to its own geometry kernel; kernels of classes absent from the scene are never called
-(DESIGN.md rule 3). Gravity is applied by the integrator. The kernel is called only as loaded
-from numba's cache (``engine.cached``), so every process runs the same machine code and a resumed
-run repeats an uninterrupted one bit for bit.
+(DESIGN.md rule 3). Gravity is applied by the integrator. On one numba thread the kernel's
+serial twin runs (``stepper.run_steps_serial``: no parallel loop to enter, the same bits). The
+kernel is called only as loaded from numba's cache (``engine.cached``), so every process runs
+the same machine code and a resumed run repeats an uninterrupted one bit for bit.
 """
 
 from __future__ import annotations
@@ -361,10 +362,10 @@ class _Run:
         kernel = run_steps_serial if numba.get_num_threads() == 1 else run_steps
         while True:
             code = kernel(n_steps - done if n_steps else 0, half_done, s.dt, g, stop_ratio,
-                             self.part, self.shp, self.pose, self.pairs, self.pscr, self.planes,
-                             self.pbuf, self.mesh, self.mbuf, self.counts, self.build, s.skin,
-                             s.pair_params, s.newton_tol, s.newton_max_iter, self.stats,
-                             self.fstats)
+                          self.part, self.shp, self.pose, self.pairs, self.pscr, self.planes,
+                          self.pbuf, self.mesh, self.mbuf, self.counts, self.build, s.skin,
+                          s.pair_params, s.newton_tol, s.newton_max_iter, self.stats,
+                          self.fstats)
             steps = int(self.stats[S_STEPS])
             done += steps
             failures += int(self.stats[S_SUM_FAILURES])
