@@ -51,7 +51,8 @@ Serial twins. Entering a parallel loop costs about 1 us even on one thread (Open
 sphere step enters seven. ``serial_twin(kernel)`` is the same kernel compiled without
 ``parallel``, every kernel it calls that is parallel, or calls one, replaced by its own twin
 (``prange`` then runs as ``range``): the stepper runs its twin on one thread (``engine.forces``;
-the sphere bed 1.07-1.08 x faster, benchmarks/RESULTS.md, nineteenth session). A twin must give
+the 1500-body sphere and pebble beds 1.12 and 1.07 x faster, benchmarks/RESULTS.md, nineteenth
+session). A twin must give
 the parallel compile's results bit for bit (the thread-count tests compare them), which holds
 where the parallel loop's body calls a serial function or is plain arithmetic on its own rows;
 a kernel whose serial compile was measured to differ keeps its parallel compile in the twins
@@ -131,7 +132,7 @@ def _twin(kernel, memo):
         copy.__module__ = func.__module__
         copy.__doc__ = func.__doc__
         copy.__kwdefaults__ = func.__kwdefaults__
-        twin = _mark(numba.njit(cache=True, **options)(copy), True)
+        twin = numba.njit(cache=True, **options)(copy)
         module[name] = twin
     memo[id(kernel)] = twin
     return twin

@@ -127,6 +127,17 @@ def _note_half(part_stats, q, contacts, n_iter, sliding, best, worst):
     part_stats[q, PS_WORST] = worst
 
 
+@jit(inline="always")
+def _block_params(blk, pair_params, common):
+    """(uniform, shared): whether every row has the material pair (common, common) (``common``
+    >= 0), and its parameters (``_params``), written into the block's parameter columns once
+    (``block_fill_params``) where it does."""
+    shared = _params(pair_params, max(common, 0), max(common, 0))
+    if common >= 0:
+        block_fill_params(blk, shared)
+    return common >= 0, shared
+
+
 @jit
 def _sphere_half(a, b, rows, pair_i, pair_j, origin, shape_id, semi_axes, touch, vel, omega,
                  mass, r_eq, material_id, pair_params, common, hist, dt, force_total,
@@ -140,10 +151,7 @@ def _sphere_half(a, b, rows, pair_i, pair_j, origin, shape_id, semi_axes, touch,
     best = -1.0
     worst = -1
     cnt = 0
-    uniform = common >= 0
-    shared = _params(pair_params, max(common, 0), max(common, 0))
-    if uniform:
-        block_fill_params(blk, shared)
+    uniform, shared = _block_params(blk, pair_params, common)
     for m in range(a, b):
         # Unsigned indices: numba tests a signed one for a negative (wrapped) index at every
         # access; these are never negative (kernels._jit).
@@ -200,10 +208,7 @@ def _general_half(a, b, rows, pair_i, pair_j, touch, overlap, normal, point, ite
     best = -1.0
     worst = -1
     cnt = 0
-    uniform = common >= 0
-    shared = _params(pair_params, max(common, 0), max(common, 0))
-    if uniform:
-        block_fill_params(blk, shared)
+    uniform, shared = _block_params(blk, pair_params, common)
     for m in range(a, b):
         k = np.uint64(rows[m])
         n_iter += iters[k]
