@@ -10,9 +10,10 @@ discharges for ``--discharge`` steps; or, with ``--bed`` (sphere, sq_sphere, ell
 pebble), the 1500-particle bed at rest of ``bench_throughput`` (its default options, from its
 cache). Then each kernel the stepper calls in a step (``kernels.stepper``) runs ``--reps``
 times on that frozen state, and ``--steps`` real steps are timed with
-``engine.forces.advance``. "pair law" is the law and sums alone (``pair_rows`` after the
-geometry; where every pair is a sphere pair, with the sphere geometry, as in the step): the
-pairs' geometry is the difference. The state is restored after every kernel that
+``engine.forces.advance``. "mesh compaction" is the part of "mesh geometry" that lists its
+contacts (``geom_mesh``'s serial copy of the filled slots); "pair law" is the law and sums
+alone (``pair_rows`` after the geometry; where every pair is a sphere pair, with the sphere
+geometry, as in the step): the pairs' geometry is the difference. The state is restored after every kernel that
 changes it; "pairs" and "pair law" run once per repetition (median), each from the pair
 history of one step before, as a real step sees it. The sum of the kernels can differ from
 the real step: the real step also rebuilds the neighbour lists now and then, returns to
@@ -38,6 +39,7 @@ import polysq_cli  # noqa: F401  (before numba.set_num_threads: it picks the Ope
 from polysq_cli.engine import forces
 from polysq_cli.kernels import stepper
 from polysq_cli.kernels.broadphase import needs_rebuild
+from polysq_cli.kernels.geom_mesh import mesh_compact
 from polysq_cli.kernels.pair_rows import pair_rows
 
 HERE = Path(__file__).resolve().parent
@@ -92,6 +94,13 @@ def _mesh_geometry(reps, part, shp, pose, mesh, mbuf, tol, max_iter):
     for _ in range(reps):
         k = stepper._mesh_geometry(part, shp, pose, mesh, mbuf, tol, max_iter)[0]
     return k
+
+
+@numba.njit
+def _mesh_compact(reps, mesh, mbuf):
+    for _ in range(reps):
+        mesh_compact(mesh[17], mesh[18], mesh[1], mesh[6], mbuf[1], mbuf[3], mbuf[4], mbuf[5],
+                     mbuf[6], mbuf[7], mbuf[8], mbuf[9])
 
 
 @numba.njit
@@ -185,6 +194,7 @@ def parts(scene, reps: int, steps: int) -> list[tuple[str, float]]:
         ("rebuild test", lambda r: _rebuild_test(r, pose, run.build, part[12], scene.skin)),
         ("mesh geometry", lambda r: _mesh_geometry(r, part, shp, pose, run.mesh, run.mbuf, tol,
                                                    mi)),
+        ("mesh compaction", lambda r: _mesh_compact(r, run.mesh, run.mbuf)),
         ("pairs", lambda r: _pairs(r, part, shp, pose, run.pairs, run.pscr, scene.pair_params,
                                    tol, mi, dt, stats, fstats)),
         ("pair law", lambda r: _pair_law(r, part, shp, pose, run.pairs, run.pscr,
@@ -222,7 +232,8 @@ def parts(scene, reps: int, steps: int) -> list[tuple[str, float]]:
         f(reps)
         out.append((name, (time.perf_counter() - t) / reps * 1e6))
         restore()
-    out.append(("sum of the kernels", sum(v for k, v in out if k != "pair law")))
+    out.append(("sum of the kernels",
+                sum(v for k, v in out if k not in ("pair law", "mesh compaction"))))
     real = copy.deepcopy(scene)
     forces.advance(real, 20)
     t = time.perf_counter()

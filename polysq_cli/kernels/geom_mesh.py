@@ -776,24 +776,26 @@ def _particle_range(k0, k1, cand_start, cand_tri, origin, rot, shape_id, shape_c
 def _compact(cand_start, cand_tri, triangles, triangle_edges, slot, out_particle, out_kind,
              out_feature, out_triangle, out_overlap, out_normal, out_point):
     """Copy the filled slots to the output rows in (particle, candidate row, slot) order.
-    Returns the number of contacts; writes nothing when it exceeds the outputs' length."""
+    Returns the number of contacts; when it exceeds the outputs' length, the rows past it are
+    only counted (the outputs then hold the first ones: scratch, refilled by ``mesh_compact``
+    once they have grown).
+
+    One pass over the candidate rows, each row's particle found by walking cand_start along
+    (most particles have no candidate row: a pass over the particles and then their rows
+    paid a loop entry for each of them)."""
     cap = min(min(min(out_particle.shape[0], out_kind.shape[0]),
                   min(out_feature.shape[0], out_triangle.shape[0])),
               min(out_overlap.shape[0], min(out_normal.shape[0], out_point.shape[0])))
     n = 0
+    k = 0
     for r in range(cand_tri.shape[0]):
+        while cand_start[k + 1] <= r:
+            k += 1
+        t = cand_tri[r]
         for j in range(N_SLOTS):
-            if slot[r, j, 0] > 0.0:
-                n += 1
-    if n > cap:
-        return n
-    n = 0
-    for k in range(cand_start.shape[0] - 1):
-        for r in range(cand_start[k], cand_start[k + 1]):
-            t = cand_tri[r]
-            for j in range(N_SLOTS):
-                if not slot[r, j, 0] > 0.0:
-                    continue
+            if not slot[r, j, 0] > 0.0:
+                continue
+            if n < cap:
                 out_particle[n] = k
                 out_triangle[n] = t
                 if j == 0:
@@ -809,7 +811,7 @@ def _compact(cand_start, cand_tri, triangles, triangle_edges, slot, out_particle
                 for d in range(3):
                     out_normal[n, d] = slot[r, j, 1 + d]
                     out_point[n, d] = slot[r, j, 4 + d]
-                n += 1
+            n += 1
     return n
 
 
@@ -888,7 +890,7 @@ def geom_mesh(cand_start, cand_tri, origin, rot, shape_id, shape_class, semi_axe
     Returns
     -------
     int
-        Number of contacts. When it exceeds C nothing is written to the outputs; the scratch is
+        Number of contacts. When it exceeds C the outputs hold the first C only; the scratch is
         still filled, so ``mesh_compact`` can fill larger outputs without recomputing.
     """
     n = cand_start.shape[0] - 1
@@ -914,7 +916,8 @@ def geom_mesh(cand_start, cand_tri, origin, rot, shape_id, shape_class, semi_axe
 def mesh_compact(cand_start, cand_tri, triangles, triangle_edges, slot, out_particle, out_kind,
                  out_feature, out_triangle, out_overlap, out_normal, out_point):
     """Fill the outputs of ``geom_mesh`` again from its scratch ``slot`` (same arrays, same
-    order), e.g. after an overflow. Returns the number of contacts (nothing written if > C)."""
+    order), e.g. after an overflow. Returns the number of contacts (the first C written if
+    more)."""
     return _compact(cand_start, cand_tri, triangles, triangle_edges, slot, out_particle, out_kind,
                     out_feature, out_triangle, out_overlap, out_normal, out_point)
 

@@ -566,7 +566,7 @@ def test_overflow_is_reported_and_the_wrapper_retries():
     for key in ("particle", "kind", "feature", "overlap", "normal", "point"):
         assert np.array_equal(full[key], tight[key])
     assert len(full["kind"]) == 30
-    # The kernel itself: returns the required count and leaves the outputs untouched.
+    # The kernel itself: returns the required count and fills the outputs with the first rows.
     table = Shapes.from_shapes([shape])
     n = len(origins)
     origins = np.array(origins)
@@ -592,7 +592,9 @@ def test_overflow_is_reported_and_the_wrapper_retries():
                       1e-12, 50, np.empty((m, N_FACE_VALUES)),
                       np.empty((m, N_SLOTS, N_SLOT_VALUES)), np.zeros(1, np.int64), *outs)
     assert count == 30
-    assert all(np.all(o == -7) for o in outs)
+    for key, out in zip(("particle", "kind", "feature", "triangle", "overlap", "normal",
+                         "point"), outs):
+        assert np.array_equal(out, full[key][:5])
 
 
 def test_results_do_not_depend_on_the_number_of_threads():
