@@ -14,7 +14,8 @@ Two measurements:
   then a fixed number of discharge steps timed in each code on 1 and 2 threads (polysq:
   NUMBA_NUM_THREADS) or MPI ranks (LIGGGHTS: mpirun -np). Particle-steps per second counts the
   particles left in the hopper at each step. Full: the paper's 6000-sphere bed, 20 000 steps;
-  --quick: the 300-sphere bed of the quick case, 4 000 steps.
+  --quick: the 300-sphere bed of the quick case, 4 000 steps. ``--repeats R`` times every pair
+  R times, the codes alternating, and adds the ratio of each code's fastest run.
 * Q*: a reduced hopper case run to completion in both codes (packing, then discharge), Q* fitted
   by polysq's own pipeline.stages.flow_rate to each code's discharged mass against time.
   Full: sphere_theta30_reduced.yaml (1000 spheres); --quick: sphere_theta30_quick.yaml.
@@ -474,7 +475,10 @@ def qstar(case_path: Path, out: Path, threads: int, seeds: int = 1) -> list[dict
     return rows
 
 
-def throughput(case_path: Path, out: Path, steps: int, thread_list: list[int]) -> list[dict]:
+def throughput(case_path: Path, out: Path, steps: int, thread_list: list[int],
+               repeats: int = 1) -> list[dict]:
+    """Rows of the timed discharges: for each repeat, each thread count, polysq then LIGGGHTS
+    (the codes alternate, so that a slow phase of the shared machine hits both)."""
     case = with_output(load(case_path), out / "polysq")
     rec = max(1, round(case.stages[1].record_interval / _dt(case)))
     steps = -(-steps // rec) * rec  # whole record periods
@@ -486,7 +490,7 @@ def throughput(case_path: Path, out: Path, steps: int, thread_list: list[int]) -
     print(f"  polysq packed bed ready ({time.perf_counter() - t:.1f} s)", flush=True)
     params, restart = liggghts_packed(out, case, max(thread_list))
     rows = []
-    for n in thread_list:
+    for n in [n for _ in range(repeats) for n in thread_list]:
         ps = run_worker(["throughput", str(case_path), str(out / "polysq"), "--steps",
                          str(steps)], n)
         rows.append(dict(code="polysq", threads=n, particles=ps["n0"], steps=ps["steps"],
@@ -527,6 +531,10 @@ def table(title: str, rows: list[dict]) -> None:
             continue
         pps = sum(r["pps"] for r in a) / len(a) / (sum(r["pps"] for r in b) / len(b))
         line = f"polysq/LIGGGHTS at {n} thread(s)/rank(s): throughput {pps:.3g}"
+        if len(a) > 1 and len(b) > 1:
+            best = max(r["pps"] for r in a) / max(r["pps"] for r in b)
+            line += (f" (means of {len(a)} / {len(b)} runs; fastest against fastest "
+                     f"{best:.3g})")
         qa = [r["q"] for r in a if r.get("q") is not None and not math.isnan(r["q"])]
         qb = [r["q"] for r in b if r.get("q") is not None and not math.isnan(r["q"])]
         if qa and qb:
@@ -559,6 +567,10 @@ def main(argv=None) -> None:
     ap.add_argument("--qstar-seeds", type=int, default=1,
                     help="run the Q* case for this many insertion seeds (case seed, +1, ...) "
                          "and compare the means (one bed scatters by several per cent)")
+    ap.add_argument("--repeats", type=int, default=1,
+                    help="time each throughput pair this many times, the codes alternating; "
+                         "the table adds the ratio of the fastest runs (the shared machine's "
+                         "phases scatter single runs by up to 2 x)")
     ap.add_argument("--skip-qstar", action="store_true")
     ap.add_argument("--skip-throughput", action="store_true")
     a = ap.parse_args(argv)
@@ -579,7 +591,9 @@ def main(argv=None) -> None:
           f"{model['e_clipped']:.4f} in both)")
     t0 = time.perf_counter()
     q_rows = [] if a.skip_qstar else qstar(case_q, a.out, q_threads, a.qstar_seeds)
-    t_rows = [] if a.skip_throughput else throughput(case_t, a.out, steps, threads)
+    if a.repeats < 1:
+        ap.error("--repeats must be at least 1")
+    t_rows = [] if a.skip_throughput else throughput(case_t, a.out, steps, threads, a.repeats)
     print("\nTimings from a machine that may be shared: compare ratios within one run only.")
     if t_rows:
         table(f"Throughput, discharge from the packed bed ({case_t.name})", t_rows)
