@@ -574,6 +574,8 @@ def main(argv=None) -> None:
     ap.add_argument("--skip-qstar", action="store_true")
     ap.add_argument("--skip-throughput", action="store_true")
     a = ap.parse_args(argv)
+    if a.repeats < 1:
+        ap.error("--repeats must be at least 1")
     threads = [int(x) for x in (a.threads or ("1" if a.quick else "1,2")).split(",")]
     steps = a.steps or (4000 if a.quick else 20000)
     q_threads = a.qstar_threads or (1 if a.quick else 2)
@@ -591,8 +593,6 @@ def main(argv=None) -> None:
           f"{model['e_clipped']:.4f} in both)")
     t0 = time.perf_counter()
     q_rows = [] if a.skip_qstar else qstar(case_q, a.out, q_threads, a.qstar_seeds)
-    if a.repeats < 1:
-        ap.error("--repeats must be at least 1")
     t_rows = [] if a.skip_throughput else throughput(case_t, a.out, steps, threads, a.repeats)
     print("\nTimings from a machine that may be shared: compare ratios within one run only.")
     if t_rows:

@@ -13,12 +13,12 @@ times on that frozen state, and ``--steps`` real steps are timed with
 ``engine.forces.advance``. "mesh compaction" is the part of "mesh geometry" that lists its
 contacts (``geom_mesh``'s serial copy of the filled slots); "pair law" is the law and sums
 alone (``pair_rows`` after the geometry; where every pair is a sphere pair, with the sphere
-geometry, as in the step): the pairs' geometry is the difference. The state is restored after every kernel that
-changes it; "pairs" and "pair law" run once per repetition (median), each from the pair
-history of one step before, as a real step sees it. The sum of the kernels can differ from
-the real step: the real step also rebuilds the neighbour lists now and then, returns to
-Python between calls, and its kernels evict each other's data from the caches, which a
-kernel repeated on one state does not see.
+geometry, as in the step): the pairs' geometry is the difference. The state is restored
+after every kernel that changes it; "pairs" and "pair law" run once per repetition (median),
+each from the pair history of one step before, as a real step sees it. The sum of the kernels
+can differ from the real step: the real step also rebuilds the neighbour lists now and then,
+returns to Python between calls, and its kernels evict each other's data from the caches,
+which a kernel repeated on one state does not see.
 
 Timings scatter between processes on a shared machine (up to 1.7 x here): run it more than
 once and compare the minima of runs made the same way.
@@ -98,9 +98,10 @@ def _mesh_geometry(reps, part, shp, pose, mesh, mbuf, tol, max_iter):
 
 @numba.njit
 def _mesh_compact(reps, mesh, mbuf):
+    triangles, triangle_edges, cand_start, cand_tri = mesh[1], mesh[6], mesh[17], mesh[18]
+    slot, outputs = mbuf[1], mbuf[3:10]  # geom_mesh's scratch and its seven outputs
     for _ in range(reps):
-        mesh_compact(mesh[17], mesh[18], mesh[1], mesh[6], mbuf[1], mbuf[3], mbuf[4], mbuf[5],
-                     mbuf[6], mbuf[7], mbuf[8], mbuf[9])
+        mesh_compact(cand_start, cand_tri, triangles, triangle_edges, slot, *outputs)
 
 
 @numba.njit

@@ -52,12 +52,12 @@ sphere step enters seven. ``serial_twin(kernel)`` is the same kernel compiled wi
 ``parallel``, every kernel it calls that is parallel, or calls one, replaced by its own twin
 (``prange`` then runs as ``range``): the stepper runs its twin on one thread (``engine.forces``;
 the 1500-body sphere and pebble beds 1.12 and 1.07 x faster, benchmarks/RESULTS.md, nineteenth
-session). A twin must give
-the parallel compile's results bit for bit (the thread-count tests compare them), which holds
-where the parallel loop's body calls a serial function or is plain arithmetic on its own rows;
-a kernel whose serial compile was measured to differ keeps its parallel compile in the twins
-(``twin=False``: ``geom_mesh``). A twin is a module attribute named ``<name>_serial``, so numba
-caches it apart and ``engine.cached`` compiles it in a child like any kernel."""
+session). A twin must give the parallel compile's results bit for bit (the thread-count tests
+compare them), which holds where the parallel loop's body calls a serial function or is plain
+arithmetic on its own rows; a kernel whose serial compile was measured to differ keeps its
+parallel compile in the twins (``twin=False``: ``geom_mesh``). A twin is a module attribute
+named ``<name>_serial``, so numba caches it apart and ``engine.cached`` compiles it in a child
+like any kernel."""
 
 import numba
 from numba.core.dispatcher import Dispatcher
