@@ -27,10 +27,14 @@ most ``B`` cells, the table is dense (bucket = linear cell index). Otherwise cel
 the largest power of two not above ``B`` buckets. Every occupant carries its cell key and a search
 accepts only occupants of the cell it is looking at, so hash collisions cost time, never pairs.
 
-Order. Each searcher's pairs land at a prefix-sum offset, and two stable counting sorts (by
-``j``, then by ``i``) order the list lexicographically. The result is therefore identical on 1 or
-16 threads. Pairs that involve a particle deactivated after the build stay in the list until the
-next rebuild, so callers mask them with ``active``.
+Order. Each searcher's pairs land at a prefix-sum offset of the searchers' counts, and two
+stable counting sorts (by ``j``, then by ``i``) order the list lexicographically. The result is
+therefore identical on 1 or 16 threads. One search both counts and writes the pairs: each chunk
+of searchers writes to its own share of the scratch rows, which are then copied to their
+offsets; a second search writes them there only where a share overflowed (a 6000-sphere
+hopper's build went 2.8 -> 1.7 ms on two threads, benchmarks/RESULTS.md). Pairs that involve
+a particle deactivated after the build stay in the list until the next rebuild, so callers
+mask them with ``active``.
 """
 
 import math
@@ -80,13 +84,14 @@ def _cell_bucket(ix, iy, iz, key, dense, mask):
 
 
 @jit(inline="always")
-def _scan_slots(t0, t1, key, i, ri, cx, cy, cz, skin, write, offset, sorted_index, sorted_key,
+def _scan_slots(t0, t1, key, i, ri, cx, cy, cz, skin, offset, limit, sorted_index, sorted_key,
                 sorted_centre, sorted_radius, pair_i, pair_j):
     """Candidates of particle ``i`` among sorted slots ``t0 .. t1 - 1`` of lower rank.
 
     ``key >= 0`` keeps only the occupants of that cell (hashed buckets mix cells); ``key < 0``
-    keeps all. With ``write``, the m-th pair found goes to row ``offset + m`` as (min, max).
-    Arrays as in ``_search_partners``; returns the number of pairs found.
+    keeps all. The m-th pair found goes to row ``offset + m`` as (min, max) where that row is
+    below ``limit`` (the others are only counted). Arrays as in ``_search_partners``; returns
+    the number of pairs found.
     """
     count = 0
     for t in range(t0, t1):
@@ -103,7 +108,7 @@ def _scan_slots(t0, t1, key, i, ri, cx, cy, cz, skin, write, offset, sorted_inde
         dz = cz - sorted_centre[t, 2]
         reach = ri + rj + skin
         if dx * dx + dy * dy + dz * dz < reach * reach:
-            if write:
+            if offset + count < limit:
                 pair_i[offset + count] = min(i, j)
                 pair_j[offset + count] = max(i, j)
             count += 1
@@ -111,19 +116,20 @@ def _scan_slots(t0, t1, key, i, ri, cx, cy, cz, skin, write, offset, sorted_inde
 
 
 @jit(inline="always")
-def _search_partners(s, write, offset, skin, lo, inv_h, ncell, dense, mask, pad_rel, pad_abs,
+def _search_partners(s, offset, limit, skin, lo, inv_h, ncell, dense, mask, pad_rel, pad_abs,
                      cell_start, sorted_index, sorted_key, sorted_centre, sorted_radius,
                      pair_i, pair_j):
-    """Count (and optionally write) the candidates of the particle in sorted slot ``s``.
+    """Count and write the candidates of the particle in sorted slot ``s``.
 
-    Only partners of lower (radius, index) rank count, so each pair is found once. With
-    ``write`` true, pair ``m`` found here goes to row ``offset + m`` of ``pair_i`` and
-    ``pair_j`` as (smaller index, larger index), in a fixed cell-by-cell order.
+    Only partners of lower (radius, index) rank count, so each pair is found once. Pair ``m``
+    found here goes to row ``offset + m`` of ``pair_i`` and ``pair_j`` as (smaller index,
+    larger index), in a fixed cell-by-cell order, where that row is below ``limit``.
 
     Parameters
     ----------
-    s, write, offset : int, bool, int
-        Sorted slot of the searcher; whether to write the pairs; their first row.
+    s, offset, limit : int
+        Sorted slot of the searcher; the first row of its pairs; the end of the rows it may
+        write.
     skin : float
         Verlet skin, m.
     lo, inv_h, ncell : (3,) float64, float, (3,) int64
@@ -138,13 +144,13 @@ def _search_partners(s, write, offset, skin, lo, inv_h, ncell, dense, mask, pad_
     sorted_index, sorted_key, sorted_centre, sorted_radius : (N,) int64, (N,) int64,
             (N, 3) float64, (N,) float64
         Particle index, linear cell key, bounding-sphere centre (m) and radius (m) per slot.
-    pair_i, pair_j : (C,) int64, written when ``write``
+    pair_i, pair_j : (C,) int64, written below ``limit``
         Candidate pairs.
 
     Returns
     -------
     int
-        Number of candidates of this particle among lower-ranked partners.
+        Number of candidates of this particle among lower-ranked partners (written or not).
     """
     i = sorted_index[s]
     ri = sorted_radius[s]
@@ -168,13 +174,13 @@ def _search_partners(s, write, offset, skin, lo, inv_h, ncell, dense, mask, pad_
             if dense:
                 # A dense table stores a row of cells contiguously: one slot range, no key check.
                 count += _scan_slots(cell_start[row + x0], cell_start[row + x1 + 1], -1, i, ri,
-                                     cx, cy, cz, skin, write, offset + count, sorted_index,
+                                     cx, cy, cz, skin, offset + count, limit, sorted_index,
                                      sorted_key, sorted_centre, sorted_radius, pair_i, pair_j)
                 continue
             for ix in range(x0, x1 + 1):
                 b = _cell_bucket(ix, iy, iz, row + ix, False, mask)
                 count += _scan_slots(cell_start[b], cell_start[b + 1], row + ix, i, ri, cx, cy,
-                                     cz, skin, write, offset + count, sorted_index, sorted_key,
+                                     cz, skin, offset + count, limit, sorted_index, sorted_key,
                                      sorted_centre, sorted_radius, pair_i, pair_j)
     return count
 
@@ -185,20 +191,29 @@ SEARCH_CHUNKS = 64
 
 
 @jit
-def _search_range(s0, s1, write, skin, lo, inv_h, ncell, dense, mask, pad_rel, pad_abs,
-                  cell_start, sorted_index, sorted_key, sorted_centre, sorted_radius,
+def _search_range(s0, s1, first, base, limit, skin, lo, inv_h, ncell, dense, mask, pad_rel,
+                  pad_abs, cell_start, sorted_index, sorted_key, sorted_centre, sorted_radius,
                   partner_offset, pair_i, pair_j):
-    """``_search_partners`` for sorted slots s0 .. s1 - 1: without ``write`` their counts go to
-    ``partner_offset[s + 1]``; with it their pairs are written from row ``partner_offset[s]``."""
-    for s in range(s0, s1):
-        if write:
-            _search_partners(s, True, partner_offset[s], skin, lo, inv_h, ncell, dense, mask,
+    """``_search_partners`` for sorted slots s0 .. s1 - 1.
+
+    ``first``: their counts go to ``partner_offset[s + 1]`` and their pairs, in slot order, to
+    rows ``base`` on, as far as ``limit``; returns True when they did not all fit. Otherwise
+    the pairs of slot s are written from row ``partner_offset[s]`` (the prefix sums of the
+    counts) up to ``limit``; returns False."""
+    if not first:
+        for s in range(s0, s1):
+            _search_partners(s, partner_offset[s], limit, skin, lo, inv_h, ncell, dense, mask,
                              pad_rel, pad_abs, cell_start, sorted_index, sorted_key,
                              sorted_centre, sorted_radius, pair_i, pair_j)
-        else:
-            partner_offset[s + 1] = _search_partners(
-                s, False, 0, skin, lo, inv_h, ncell, dense, mask, pad_rel, pad_abs, cell_start,
-                sorted_index, sorted_key, sorted_centre, sorted_radius, pair_i, pair_j)
+        return False
+    row = base
+    for s in range(s0, s1):
+        count = _search_partners(s, row, limit, skin, lo, inv_h, ncell, dense, mask, pad_rel,
+                                 pad_abs, cell_start, sorted_index, sorted_key, sorted_centre,
+                                 sorted_radius, pair_i, pair_j)
+        partner_offset[s + 1] = count
+        row += count
+    return row > limit
 
 
 @jit
@@ -261,7 +276,7 @@ def broadphase_build(centre, radius, active, skin, cell_size, cell_start, sorted
         Output: rows ``0 .. n_pairs - 1`` hold the pairs, ``pair_i < pair_j``, sorted by
         (pair_i, pair_j). Nothing is written when ``n_pairs > C``.
     spare_i, spare_j : (C,) int64, written
-        Scratch for the sort, with the same capacity as the output.
+        Scratch for the search and the sort, with the same capacity as the output.
 
     Returns
     -------
@@ -360,21 +375,37 @@ def broadphase_build(centre, radius, active, skin, cell_size, cell_start, sorted
     # Rounding of cell coordinates is at most a few ulps of the coordinates and of the grid index.
     pad_rel = 1e-9
     pad_abs = 1e-9 * h + 1e-12 * abs_max
+    # One search: chunk c of the searchers writes its pairs, in slot order, to its own share
+    # of the spare rows and counts them. Where every chunk's pairs fit its share, they are
+    # copied to their rows of the output (the prefix sums of the counts); otherwise a second
+    # search writes them there. Either way the rows are the same, on any thread count.
     chunks = min(n_active, SEARCH_CHUNKS)
+    spilled = np.zeros(chunks, np.bool_)
     for c in numba.prange(chunks):
-        _search_range(c * n_active // chunks, (c + 1) * n_active // chunks, False, skin, lo,
-                      inv_h, ncell, dense, mask, pad_rel, pad_abs, cell_start, sorted_index,
-                      sorted_key, sorted_centre, sorted_radius, partner_offset, pair_i, pair_j)
+        spilled[c] = _search_range(c * n_active // chunks, (c + 1) * n_active // chunks, True,
+                                   c * capacity // chunks, (c + 1) * capacity // chunks, skin,
+                                   lo, inv_h, ncell, dense, mask, pad_rel, pad_abs, cell_start,
+                                   sorted_index, sorted_key, sorted_centre, sorted_radius,
+                                   partner_offset, spare_i, spare_j)
     partner_offset[0] = 0
     for s in range(n_active):
         partner_offset[s + 1] += partner_offset[s]
     n_pairs = partner_offset[n_active]
     if n_pairs > capacity:
         return n_pairs
-    for c in numba.prange(chunks):
-        _search_range(c * n_active // chunks, (c + 1) * n_active // chunks, True, skin, lo,
-                      inv_h, ncell, dense, mask, pad_rel, pad_abs, cell_start, sorted_index,
-                      sorted_key, sorted_centre, sorted_radius, partner_offset, pair_i, pair_j)
+    if spilled.any():
+        for c in numba.prange(chunks):
+            _search_range(c * n_active // chunks, (c + 1) * n_active // chunks, False, 0,
+                          capacity, skin, lo, inv_h, ncell, dense, mask, pad_rel, pad_abs,
+                          cell_start, sorted_index, sorted_key, sorted_centre, sorted_radius,
+                          partner_offset, pair_i, pair_j)
+    else:
+        for c in numba.prange(chunks):
+            base = c * capacity // chunks
+            first = partner_offset[c * n_active // chunks]
+            for m in range(partner_offset[(c + 1) * n_active // chunks] - first):
+                pair_i[first + m] = spare_i[base + m]
+                pair_j[first + m] = spare_j[base + m]
     # LSD order: stable by j, then stable by i, gives (i, j) lexicographic order.
     _counting_sort_pairs(1, pair_i, pair_j, spare_i, spare_j, n_pairs, n, partner_offset)
     _counting_sort_pairs(0, spare_i, spare_j, pair_i, pair_j, n_pairs, n, partner_offset)

@@ -232,6 +232,34 @@ def test_kernel_reports_the_required_capacity_and_leaves_output_untouched():
     assert_same_pairs((ws["pair_i"], ws["pair_j"]), want)
 
 
+@pytest.mark.parametrize("name", ["clusters", "polydisperse_1_6"])
+def test_one_search_and_the_second_search_give_the_same_list(name):
+    """With room to spare every chunk of searchers writes its pairs to its share of the
+    scratch rows (one search); with exactly the rows needed, the chunks holding more than an
+    equal share of the pairs overflow theirs and a second search writes the list. Both give
+    the all-pairs list, in the same order, on one thread and on all of them."""
+    rng = np.random.default_rng(12)
+    centre, radius = scene(name, rng)
+    active = rng.random(len(radius)) > 0.1
+    want = allpairs_candidates(centre, radius, active, SKINS[1])
+    n_pairs = len(want[0])
+    threads = numba.get_num_threads()
+    lists = []
+    try:
+        for t in sorted({1, threads}):
+            numba.set_num_threads(t)
+            for capacity in (n_pairs, 4 * n_pairs):
+                ws = workspace(len(radius), capacity, 8 * len(radius))
+                assert call_kernel(centre, radius, active, SKINS[1], ws) == n_pairs
+                lists.append((ws["pair_i"][:n_pairs].copy(), ws["pair_j"][:n_pairs].copy()))
+    finally:
+        numba.set_num_threads(threads)
+    for got in lists:
+        assert_same_pairs(got, want)
+        np.testing.assert_array_equal(got[0], lists[0][0])
+        np.testing.assert_array_equal(got[1], lists[0][1])
+
+
 def test_kernel_workspace_can_be_reused_across_scenes():
     """Stale scratch from a previous build does not leak into the next (the engine reuses it)."""
     rng = np.random.default_rng(9)
