@@ -895,12 +895,19 @@ def geom_mesh(cand_start, cand_tri, origin, rot, shape_id, shape_class, semi_axe
     """
     n = cand_start.shape[0] - 1
     # Chunks of particles, so that the reference counts of a parallel loop's calls are paid
-    # once per chunk, not per particle (kernels._jit); each particle writes only its own rows,
-    # so neither the chunking nor the thread count changes a value.
+    # once per chunk, not per particle (kernels._jit), with about equal numbers of candidate
+    # rows (the particles near the walls are not spread evenly over the indices: in the
+    # 6000-sphere hopper the first half of the particles held 58 % of the rows). Each particle
+    # writes only its own rows, so neither the chunking nor the thread count changes a value.
     n_chunks = min(n, CHUNKS)
+    bounds = np.empty(n_chunks + 1, np.int64)
+    rows = cand_start[n]
+    for c in range(n_chunks):
+        bounds[c] = np.searchsorted(cand_start[:n], c * rows // n_chunks)
+    bounds[n_chunks] = n
     fails = 0
     for c in numba.prange(n_chunks):
-        fails += _particle_range(c * n // n_chunks, (c + 1) * n // n_chunks, cand_start,
+        fails += _particle_range(bounds[c], bounds[c + 1], cand_start,
                                  cand_tri, origin, rot, shape_id, shape_class, semi_axes,
                                  blockiness, r_bound, centroid, active, vertices, triangles,
                                  normals, tri_active, edges, edge_triangles, triangle_edges,
