@@ -140,6 +140,9 @@ class Scene:
     contacts: ContactState = field(default_factory=ContactState)
     time: float = 0.0
     step: int = 0
+    # Geometric origins (N, 3) and shape-frame rotations (N, 9) of the last evaluation; in a
+    # scene of spheres only, the rotations are those of the insertion (kernels.pose.
+    # sphere_origins: no kernel reads a sphere's frame there).
     origin: np.ndarray | None = None
     rot: np.ndarray | None = None
     wall_material: int = 0

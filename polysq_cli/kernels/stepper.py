@@ -47,7 +47,7 @@ from polysq_cli.kernels.history import carry_history
 from polysq_cli.kernels.integrate import (angular_velocity, integrate_first_half,
                                           integrate_second_half)
 from polysq_cli.kernels.pair_rows import pair_rows, wall_rows
-from polysq_cli.kernels.pose import geometric_pose, pose_path
+from polysq_cli.kernels.pose import geometric_pose, pose_path, sphere_origins
 
 RUN_DONE = 0
 RUN_REBUILD = 1
@@ -281,7 +281,9 @@ def _evaluate(part, shp, pose, pairs, pscr, planes, pbuf, mesh, mbuf, counts, bu
         shape_id, active, inv_inertia = part
     origin, rot = pose
     angular_velocity(quat, angmom, inertia, omega, inv_inertia)
-    geometric_pose(pos, quat, shape_id, shp[4], shp[5], origin, rot)
+    # Spheres only (no certificate paths): their origins, without frames (pose.sphere_origins).
+    if pairs[6].shape[0] or not sphere_origins(pos, shp[4], origin):
+        geometric_pose(pos, quat, shape_id, shp[4], shp[5], origin, rot)
     if needs_rebuild(origin, build[0], active, build[1], skin):
         return RUN_REBUILD
     if pairs[6].shape[0]:

@@ -4,7 +4,7 @@ centroid at the origin) and for shapes that take neither."""
 
 import numpy as np
 
-from polysq_cli.kernels.pose import geometric_pose
+from polysq_cli.kernels.pose import geometric_pose, sphere_origins
 
 
 def matrix(q):
@@ -38,3 +38,48 @@ def test_pose_matches_the_matrix_products_with_and_without_the_shortcuts():
         assert np.allclose(origin[k], pos[k] - A @ centroid[s], rtol=0, atol=1e-15)
     plain = shape_id == 0
     assert np.array_equal(origin[plain], pos[plain])  # no offset: the mass centre itself
+
+
+def test_sphere_origins_copy_the_mass_centres_and_refuse_an_offset_centroid():
+    """A scene of spheres only: the origins are the mass centres, the frames are not written;
+    a shape whose centroid is off its origin makes the kernel refuse, writing nothing."""
+    rng = np.random.default_rng(8)
+    n = 37
+    pos = rng.normal(size=(n, 3))
+    origin = np.full((n, 3), 7.0)
+    assert sphere_origins(pos, np.zeros((2, 3)), origin)
+    assert np.array_equal(origin, pos)
+    origin[:] = 7.0
+    assert not sphere_origins(pos, np.array([[0.0, 0, 0], [0.0, 1e-9, 0]]), origin)
+    assert np.all(origin == 7.0)
+
+
+def test_a_scene_of_spheres_keeps_its_frames_and_a_mixed_one_updates_them():
+    """In a scene of spheres only the stepper writes the origins alone (kernels.pose.
+    sphere_origins), so the frames stay as they were; with one body of another class every
+    particle's frame follows its quaternion, the spheres' too (their pairs with that body are
+    Newton solves, which read both frames)."""
+    from polysq_cli.engine.forces import advance
+    from polysq_cli.engine.scene import Scene
+    from polysq_cli.shapes import Shape
+    from tests.engine.test_stepper import MAT, lattice
+
+    for kinds in (("sphere",), ("sphere", "ellipsoid")):
+        shapes = [Shape.preset(s, d_eq=2e-3) for s in kinds]
+        n = 12
+        scene = Scene.build(shapes, [MAT], n, dt=1e-6, gravity=(0, 0, -9.81),
+                            shape_of=np.arange(n) % len(shapes))
+        rng = np.random.default_rng(3)
+        lattice(scene, n, (-0.01, -0.01, 0.0), (0.01, 0.01, 0.01), rng, speed=0.2)
+        scene.particles.angmom[:] = rng.normal(scale=1e-9, size=(n, 3))
+        advance(scene, 1)
+        frames = scene.rot.copy()
+        advance(scene, 50)
+        want = np.array([matrix(q) @ matrix(scene.shapes.q_principal[s]).T
+                         for q, s in zip(scene.particles.quat, scene.particles.shape_id)])
+        if len(kinds) == 1:
+            assert np.array_equal(scene.origin, scene.particles.pos)
+            assert np.array_equal(scene.rot, frames)
+            assert not np.allclose(scene.rot.reshape(n, 3, 3), want, rtol=0, atol=1e-12)
+        else:
+            assert np.allclose(scene.rot.reshape(n, 3, 3), want, rtol=0, atol=1e-14)
