@@ -815,6 +815,16 @@ def _compact(cand_start, cand_tri, triangles, triangle_edges, slot, out_particle
     return n
 
 
+@jit(inline="always")
+def _chunk_start(c, n_chunks, cand_start):
+    """First particle of chunk c of ``geom_mesh``'s n_chunks, which hold about equal numbers
+    of candidate rows (the particle count n for c = n_chunks)."""
+    n = cand_start.shape[0] - 1
+    if c >= n_chunks:
+        return n
+    return np.searchsorted(cand_start[:n], c * cand_start[n] // n_chunks)
+
+
 # Its serial compile differs from this one in the last bits (kernels._jit, serial twins).
 @jit(parallel=True, twin=False)
 def geom_mesh(cand_start, cand_tri, origin, rot, shape_id, shape_class, semi_axes, blockiness,
@@ -900,14 +910,10 @@ def geom_mesh(cand_start, cand_tri, origin, rot, shape_id, shape_class, semi_axe
     # 6000-sphere hopper the first half of the particles held 58 % of the rows). Each particle
     # writes only its own rows, so neither the chunking nor the thread count changes a value.
     n_chunks = min(n, CHUNKS)
-    bounds = np.empty(n_chunks + 1, np.int64)
-    rows = cand_start[n]
-    for c in range(n_chunks):
-        bounds[c] = np.searchsorted(cand_start[:n], c * rows // n_chunks)
-    bounds[n_chunks] = n
     fails = 0
     for c in numba.prange(n_chunks):
-        fails += _particle_range(bounds[c], bounds[c + 1], cand_start,
+        fails += _particle_range(_chunk_start(c, n_chunks, cand_start),
+                                 _chunk_start(c + 1, n_chunks, cand_start), cand_start,
                                  cand_tri, origin, rot, shape_id, shape_class, semi_axes,
                                  blockiness, r_bound, centroid, active, vertices, triangles,
                                  normals, tri_active, edges, edge_triangles, triangle_edges,
