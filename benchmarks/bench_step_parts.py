@@ -3,11 +3,12 @@ a settled bed.
 
     .venv/bin/python benchmarks/bench_step_parts.py [--threads 1,2] [--discharge 1000]
         [--reps 200] [--steps 300] [--case sphere_theta30_full.yaml] [--bed SHAPE]
+        [--particles 1500]
 
 The bed of ``bench_peer_liggghts`` (``--case``: a case of ``benchmarks/peers/liggghts``, by
 default ``sphere_theta30_full.yaml``, packed once and cached under ``runs/peer_liggghts``)
 discharges for ``--discharge`` steps; or, with ``--bed`` (sphere, sq_sphere, ellipsoid, cube,
-pebble), the 1500-particle bed at rest of ``bench_throughput`` (its default options, from its
+pebble), the bed at rest of ``--particles`` (default 1500) of ``bench_throughput`` (its default options, from its
 cache). Then each kernel the stepper calls in a step (``kernels.stepper``) runs ``--reps``
 times on that frozen state, and ``--steps`` real steps are timed with
 ``engine.forces.advance``. "mesh compaction" is the part of "mesh geometry" that lists its
@@ -150,10 +151,10 @@ def discharging_hopper(steps: int, case_file: Path = peer.FULL_THROUGHPUT):
     return scene
 
 
-def settled_bed(shape: str):
-    """The 1500-particle bed at rest of ``bench_throughput`` (its default options)."""
+def settled_bed(shape: str, n: int = 1500):
+    """The bed of ``n`` particles at rest of ``bench_throughput`` (its default options)."""
     import bench_throughput as bt
-    return bt.bed_at_rest(shape, 1500, bt.SETTLE_S, bt.REST_SPEED, bt.MAX_REST_S, bt.BED_CACHE)
+    return bt.bed_at_rest(shape, n, bt.SETTLE_S, bt.REST_SPEED, bt.MAX_REST_S, bt.BED_CACHE)
 
 
 def parts(scene, reps: int, steps: int) -> list[tuple[str, float]]:
@@ -252,10 +253,11 @@ def main() -> None:
     ap.add_argument("--case", default=peer.FULL_THROUGHPUT.name,
                     help="case file in benchmarks/peers/liggghts")
     ap.add_argument("--bed", default="", help="a settled bed of bench_throughput instead")
+    ap.add_argument("--particles", type=int, default=1500, help="particles of the --bed")
     a = ap.parse_args()
     threads = [int(t) for t in a.threads.split(",")]
     if a.bed:
-        scene = settled_bed(a.bed)
+        scene = settled_bed(a.bed, a.particles)
         print(f"{a.bed} bed of {scene.particles.n} at rest: "
               f"{scene.contacts.pair_i.size} pair rows")
     else:
