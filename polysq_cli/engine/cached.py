@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import pickle
 import subprocess
@@ -46,7 +47,10 @@ class CacheLoaded:
         d.disable_compile(False)
         try:
             if sig not in d.overloads and not _in_cache(d, sig):
-                _compile_in_child(d, sig)
+                with _compile_lock(d):
+                    # Another process may have compiled it while this one waited for the lock.
+                    if not _in_cache(d, sig):
+                        _compile_in_child(d, sig)
             d.compile(sig)  # loads it from the cache
         finally:
             if d.signatures:
@@ -62,6 +66,27 @@ def _in_cache(dispatcher, sig: tuple) -> bool:
         return True  # a kernel without a cache: nothing a child could write, compile here
     key = cache._index_key(sig, dispatcher.targetctx.codegen())
     return key in cache._cache_file._load_index()
+
+
+@contextlib.contextmanager
+def _compile_lock(dispatcher):
+    """An exclusive lock on the kernel in its cache folder, held while a child compiles it, so
+    that processes started together (a sweep's cases, the test suite and its warm-up,
+    ``engine.warm``) compile a missing kernel once: the others wait, then load it. No lock
+    where the folder cannot be written or ``fcntl`` is missing (each process then compiles)."""
+    try:
+        import fcntl
+        folder = Path(dispatcher._cache._cache_path)
+        handle = open(folder / f"{dispatcher.py_func.__qualname__}.compile-lock", "a")
+    except (AttributeError, ImportError, OSError):
+        yield
+        return
+    with handle:
+        fcntl.flock(handle, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(handle, fcntl.LOCK_UN)
 
 
 _CHILD = """

@@ -141,3 +141,59 @@ def test_an_edited_callee_in_another_file_drops_the_stale_cached_caller(tmp_path
     (pkg / "callee.py").write_text(CALLEE.format(v=2.0))
     assert run("refresh") == {"dropped": True, "value": 2.5}
     assert run("refresh") == {"dropped": False, "value": 2.5}
+
+
+TOGETHER = """
+import json, sys, time
+import toy
+import polysq_cli.engine.cached as cached
+real = cached._compile_in_child
+
+def logged(dispatcher, sig):  # each compile a child does, logged, and slow enough to overlap
+    with open(sys.argv[1], "a") as log:
+        log.write("compile\\n")
+    time.sleep(1.0)
+    real(dispatcher, sig)
+
+cached._compile_in_child = logged
+with open(sys.argv[2], "a") as ready:
+    ready.write("ready\\n")
+while open(sys.argv[2]).read().count("ready") < 2:  # both processes up: start together
+    time.sleep(0.01)
+kernel = cached.CacheLoaded(toy.add_one)
+print(json.dumps({"out": kernel(1.5), "hits": sum(toy.add_one.stats.cache_hits.values()),
+                  "misses": sum(toy.add_one.stats.cache_misses.values())}))
+"""
+
+
+def test_processes_started_together_compile_a_missing_kernel_once(tmp_path):
+    """The second process waits for the first one's compile (a lock in the cache folder) and
+    loads what it wrote instead of compiling the kernel again; both run cache-loaded code."""
+    (tmp_path / "toy.py").write_text(TOY)
+    (tmp_path / "together.py").write_text(TOGETHER)
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "cache"),
+               PYTHONPATH=os.pathsep.join([str(tmp_path), str(REPO)]))
+    log, ready = tmp_path / "compiles.log", tmp_path / "ready.log"
+    procs = [subprocess.Popen([sys.executable, str(tmp_path / "together.py"), str(log),
+                               str(ready)], env=env, stdout=subprocess.PIPE,
+                              stderr=subprocess.PIPE, text=True) for _ in range(2)]
+    results = []
+    for proc in procs:
+        out, err = proc.communicate(timeout=300)
+        assert proc.returncode == 0, err
+        results.append(json.loads(out.strip().splitlines()[-1]))
+    assert log.read_text().count("compile") == 1
+    assert all(r == {"out": 2.5, "hits": 1, "misses": 0} for r in results), results
+
+
+def test_warm_loads_the_serial_stepper_and_stop_ends_a_warm_up():
+    """engine.warm: a warm-up process runs a step on one thread (the serial stepper, loaded from
+    or compiled into the cache) and exits cleanly; ``stop`` ends one still running."""
+    from polysq_cli.engine import warm
+
+    procs = warm.warm_in_background((1,))
+    assert len(procs) == 1 and procs[0].wait(timeout=900) == 0
+    procs = warm.warm_in_background((1, 10 ** 6))  # a thread count numba does not allow: none
+    assert len(procs) == 1
+    warm.stop(procs)
+    assert procs[0].returncode is not None
