@@ -7,10 +7,10 @@ imports kernels only, run alone after an edit of a file its kernels call, would 
 the kernels compiled from the old file (seen in the eighth session: a deliberately broken
 ``geom_sq.contact_sq`` passed ``tests/kernels/test_certificates.py`` run alone).
 
-On a cold cache the steppers' compiles (a few minutes each on 2 cores) would otherwise run one
-after the other, each when the first test of its thread count needs it; in the background they
-run at once, and a test that needs one meanwhile waits for it (``engine.cached`` compiles under
-a lock). With a warm cache the background processes only load the kernels and end.
+On a cold cache the steppers' compiles would otherwise start only when the first test of their
+thread count needs them; in the background the parallel one compiles while the tests go on, and
+a test that needs a stepper being compiled waits for it (``engine.cached`` compiles under a
+lock). With a warm cache the background process only loads the kernels and ends.
 """
 
 from polysq_cli.engine.cached import refresh_kernel_cache

@@ -1,10 +1,12 @@
 """Fill numba's cache with the stepper kernels ahead of their first use.
 
 A cold cache compiles ``stepper.run_steps_serial`` (one thread) and ``stepper.run_steps`` (more)
-on first use, a few minutes each on a 2-core machine, one after the other. ``warm_in_background``
-compiles them at once in background processes, each through ``engine.cached`` (which compiles a
-missing kernel in a child under a lock, so a process that needs the kernel meanwhile waits for
-that compile instead of repeating it). The test suite starts it at session start
+on first use: about three minutes and one on a 2-core machine, each when the first run of its
+thread count needs it, while the other core idles. ``warm_in_background`` compiles them in one
+background process, one after the other (the second then loads the geometry and law kernels
+that both call from the cache instead of compiling them again), through ``engine.cached``: a
+missing kernel compiles in a child under a lock, so a process that needs it meanwhile waits for
+that compile instead of repeating it. The test suite starts it at session start
 (``tests/conftest.py``). What is compiled does not depend on the scene: every kernel takes the
 same array types whatever the scene holds, so two spheres on a plane stand for any case.
 """
@@ -14,7 +16,12 @@ from __future__ import annotations
 import subprocess
 import sys
 
-_CHILD = "import sys\nfrom polysq_cli.engine.warm import warm\nwarm(int(sys.argv[1]))\n"
+_CHILD = """
+import sys
+from polysq_cli.engine.warm import warm
+for threads in sys.argv[1:]:
+    warm(int(threads))
+"""
 
 
 def warm(threads: int) -> None:
@@ -37,22 +44,21 @@ def warm(threads: int) -> None:
 
 
 def warm_in_background(thread_counts=(1, 2)) -> list[subprocess.Popen]:
-    """Start one process per thread count that numba allows here (``warm``), output discarded;
-    returns them (the caller may wait for them, or end them with ``stop``)."""
+    """Start a process that runs ``warm`` for each thread count that numba allows here, in
+    order, its output discarded; returns it in a list (empty when no count is allowed), which
+    the caller may wait for or end with ``stop``."""
     import numba
 
-    procs = []
-    for t in thread_counts:
-        if 1 <= t <= numba.config.NUMBA_NUM_THREADS:
-            procs.append(subprocess.Popen([sys.executable, "-c", _CHILD, str(t)],
-                                          stdout=subprocess.DEVNULL,
-                                          stderr=subprocess.DEVNULL, start_new_session=True))
-    return procs
+    counts = [str(t) for t in thread_counts if 1 <= t <= numba.config.NUMBA_NUM_THREADS]
+    if not counts:
+        return []
+    return [subprocess.Popen([sys.executable, "-c", _CHILD, *counts], stdout=subprocess.DEVNULL,
+                             stderr=subprocess.DEVNULL, start_new_session=True)]
 
 
 def stop(procs: list[subprocess.Popen]) -> None:
     """End the processes of ``warm_in_background`` and the compiles they started (each is a
-    session of its own); a kernel not yet written to the cache then compiles on first use."""
+    session of its own); a kernel not yet in the cache then compiles on first use."""
     import os
     import signal
 

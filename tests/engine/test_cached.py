@@ -193,7 +193,7 @@ def test_warm_loads_the_serial_stepper_and_stop_ends_a_warm_up():
 
     procs = warm.warm_in_background((1,))
     assert len(procs) == 1 and procs[0].wait(timeout=900) == 0
-    procs = warm.warm_in_background((1, 10 ** 6))  # a thread count numba does not allow: none
-    assert len(procs) == 1
+    assert warm.warm_in_background((10 ** 6,)) == []  # a thread count numba does not allow
+    procs = warm.warm_in_background((1, 1))
     warm.stop(procs)
     assert procs[0].returncode is not None
