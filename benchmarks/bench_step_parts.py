@@ -11,7 +11,7 @@ discharges for ``--discharge`` steps; or, with ``--bed`` (sphere, sq_sphere, ell
 pebble), the bed at rest of ``--particles`` (default 1500) of ``bench_throughput`` (its default options, from its
 cache). Then each kernel the stepper calls in a step (``kernels.stepper``) runs ``--reps``
 times on that frozen state, and ``--steps`` real steps are timed with
-``engine.forces.advance``. "mesh compaction" is the part of "mesh geometry" that lists its
+``engine.forces.advance`` (the fastest of three blocks). "mesh compaction" is the part of "mesh geometry" that lists its
 contacts (``geom_mesh``'s serial copy of the filled slots); "pair law" is the law and sums
 alone (``pair_rows`` after the geometry; where every pair is a sphere pair, with the sphere
 geometry, as in the step): the pairs' geometry is the difference. The state is restored
@@ -238,9 +238,15 @@ def parts(scene, reps: int, steps: int) -> list[tuple[str, float]]:
                 sum(v for k, v in out if k not in ("pair law", "mesh compaction"))))
     real = copy.deepcopy(scene)
     forces.advance(real, 20)
-    t = time.perf_counter()
-    forces.advance(real, steps)
-    out.append(("real step (advance)", (time.perf_counter() - t) / steps * 1e6))
+    # The fastest of three blocks: a process loads the neighbour-list kernels from numba's
+    # cache at its first rebuild (about 35 ms), which a bed at rest may meet only now.
+    block = max(1, steps // 3)
+    best = np.inf
+    for _ in range(3):
+        t = time.perf_counter()
+        forces.advance(real, block)
+        best = min(best, (time.perf_counter() - t) / block)
+    out.append(("real step (advance)", best * 1e6))
     return out
 
 
