@@ -70,9 +70,9 @@ def _omega(reps, part):
 
 
 @numba.njit
-def _pose(reps, part, shp, pose):
+def _pose(reps, part, shp, pose, pairs):
     for _ in range(reps):
-        stepper.geometric_pose(part[0], part[2], part[11], shp[4], shp[5], pose[0], pose[1])
+        stepper.poses(part, shp, pose, pairs)
 
 
 @numba.njit
@@ -191,7 +191,7 @@ def parts(scene, reps: int, steps: int) -> list[tuple[str, float]]:
     kernels = [
         ("first half step", lambda r: _first(r, dt, part, g)),
         ("angular velocity", lambda r: _omega(r, part)),
-        ("geometric pose", lambda r: _pose(r, part, shp, pose)),
+        ("geometric pose", lambda r: _pose(r, part, shp, pose, run.pairs)),
         ("pose path", lambda r: _pose_path(r, part, shp, pose, run.pairs)),
         ("rebuild test", lambda r: _rebuild_test(r, pose, run.build, part[12], scene.skin)),
         ("mesh geometry", lambda r: _mesh_geometry(r, part, shp, pose, run.mesh, run.mbuf, tol,

@@ -274,6 +274,16 @@ def _mesh(part, mesh, mbuf, counts, k, pair_params, dt, stats, fstats, law_block
 
 
 @jit(refcounted=True)
+def poses(part, shp, pose, pairs):
+    """The geometric poses of a step: in a scene of spheres only with no certificate paths,
+    the origins without the frames (``pose.sphere_origins``); otherwise origins and frames
+    (``pose.geometric_pose``)."""
+    pos = part[0]
+    if pairs[6].shape[0] or not sphere_origins(pos, shp[4], pose[0]):
+        geometric_pose(pos, part[2], part[11], shp[4], shp[5], pose[0], pose[1])
+
+
+@jit(refcounted=True)
 def _evaluate(part, shp, pose, pairs, pscr, planes, pbuf, mesh, mbuf, counts, build, skin,
               pair_params, tol, max_iter, dt, stats, fstats):
     """One force evaluation at the current state; returns RUN_DONE or why it could not."""
@@ -281,9 +291,7 @@ def _evaluate(part, shp, pose, pairs, pscr, planes, pbuf, mesh, mbuf, counts, bu
         shape_id, active, inv_inertia = part
     origin, rot = pose
     angular_velocity(quat, angmom, inertia, omega, inv_inertia)
-    # Spheres only (no certificate paths): their origins, without frames (pose.sphere_origins).
-    if pairs[6].shape[0] or not sphere_origins(pos, shp[4], origin):
-        geometric_pose(pos, quat, shape_id, shp[4], shp[5], origin, rot)
+    poses(part, shp, pose, pairs)
     if needs_rebuild(origin, build[0], active, build[1], skin):
         return RUN_REBUILD
     if pairs[6].shape[0]:
