@@ -296,7 +296,9 @@ def test_the_serial_twin_replaces_every_parallel_kernel_but_geom_mesh():
     assert env["_evaluate"] is stepper._evaluate_serial
     evaluate = stepper._evaluate_serial.py_func.__globals__
     assert evaluate["angular_velocity"] is integrate.angular_velocity_serial
-    assert evaluate["geometric_pose"] is pose.geometric_pose_serial
+    assert evaluate["poses"] is stepper.poses_serial
+    assert stepper.poses_serial.py_func.__globals__["geometric_pose"] is \
+        pose.geometric_pose_serial
     assert evaluate["_mesh_geometry"] is stepper._mesh_geometry  # geom_mesh stays parallel
     pairs = stepper._pairs_serial.py_func.__globals__
     assert pairs["pair_rows"] is pair_rows.pair_rows_serial
