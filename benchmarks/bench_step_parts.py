@@ -8,18 +8,20 @@ a settled bed.
 The bed of ``bench_peer_liggghts`` (``--case``: a case of ``benchmarks/peers/liggghts``, by
 default ``sphere_theta30_full.yaml``, packed once and cached under ``runs/peer_liggghts``)
 discharges for ``--discharge`` steps; or, with ``--bed`` (sphere, sq_sphere, ellipsoid, cube,
-pebble), the bed at rest of ``--particles`` (default 1500) of ``bench_throughput`` (its default options, from its
-cache). Then each kernel the stepper calls in a step (``kernels.stepper``) runs ``--reps``
-times on that frozen state, and ``--steps`` real steps are timed with
-``engine.forces.advance`` (the fastest of three blocks). "mesh compaction" is the part of "mesh geometry" that lists its
-contacts (``geom_mesh``'s serial copy of the filled slots); "pair law" is the law and sums
-alone (``pair_rows`` after the geometry; where every pair is a sphere pair, with the sphere
-geometry, as in the step): the pairs' geometry is the difference. The state is restored
-after every kernel that changes it; "pairs" and "pair law" run once per repetition (median),
-each from the pair history of one step before, as a real step sees it. The sum of the kernels
-can differ from the real step: the real step also rebuilds the neighbour lists now and then,
-returns to Python between calls, and its kernels evict each other's data from the caches,
-which a kernel repeated on one state does not see.
+pebble), the bed at rest of ``--particles`` (default 1500) of ``bench_throughput`` (its default
+options, from its cache). Then each kernel the stepper calls in a step (``kernels.stepper``)
+runs ``--reps`` times on that frozen state, and ``--steps`` real steps are timed with
+``engine.forces.advance`` (the fastest of three blocks). "geometric pose" is the step's pose
+choice (``stepper.poses``: the origins alone in a scene of spheres, else origins and frames).
+"mesh compaction" is the part of "mesh geometry" that lists its contacts (``geom_mesh``'s
+serial copy of the filled slots); "pair law" is the law and sums alone (``pair_rows`` after
+the geometry; where every pair is a sphere pair, with the sphere geometry, as in the step):
+the pairs' geometry is the difference. The state is restored after every kernel that changes
+it; "pairs" and "pair law" run once per repetition (median), each from the pair history of one
+step before, as a real step sees it. The sum of the kernels can differ from the real step: the
+real step also rebuilds the neighbour lists now and then, returns to Python between calls, and
+its kernels evict each other's data from the caches, which a kernel repeated on one state does
+not see.
 
 Timings scatter between processes on a shared machine (up to 1.7 x here): run it more than
 once and compare the minima of runs made the same way.
